@@ -1,0 +1,77 @@
+"""Log-odds occupancy: evidence from touch, with a third state for the unknown.
+
+Each cell holds ``l = log(p / (1 - p))``, 0 when nothing is known. Contacts raise it
+(``l_hit``), the area the tentacle swept without contact lowers it (``l_swept``), and so does
+the ground the robot's body stood on (``l_footprint``); values are clamped to
+``[l_min, l_max]``. The state of a cell is OCCUPIED when ``p > p_occupied``, FREE when
+``p < p_free`` and UNKNOWN otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tacplan.config import OccupancyConfig
+
+FREE = np.int8(0)
+OCCUPIED = np.int8(1)
+UNKNOWN = np.int8(-1)
+
+
+def logit(p: float) -> float:
+    """``log(p / (1 - p))`` for a probability in (0, 1)."""
+    return math.log(p / (1.0 - p))
+
+
+class Occupancy:
+    """A log-odds occupancy array of shape ``(ny, nx)`` with clamped updates."""
+
+    def __init__(self, shape: tuple[int, int], cfg: OccupancyConfig,
+                 logodds: np.ndarray | None = None) -> None:
+        self.cfg = cfg
+        self.l_occupied = logit(cfg.p_occupied)
+        self.l_free = logit(cfg.p_free)
+        if logodds is None:
+            self.logodds = np.zeros(shape, dtype=np.float64)
+        else:
+            self.logodds = np.clip(np.asarray(logodds, dtype=np.float64), cfg.l_min,
+                                   cfg.l_max).reshape(shape)
+
+    def add(self, flat_cells: np.ndarray, delta: float) -> np.ndarray:
+        """Add ``delta`` once to each listed cell (duplicates count once), clamped.
+
+        Returns the flat indices whose value actually changed.
+        """
+        cells = np.unique(np.asarray(flat_cells, dtype=np.int64))
+        if cells.size == 0:
+            return cells
+        flat = self.logodds.reshape(-1)
+        old = flat[cells]
+        new = np.clip(old + delta, self.cfg.l_min, self.cfg.l_max)
+        flat[cells] = new
+        return cells[new != old]
+
+    def probability(self) -> np.ndarray:
+        """Occupancy probability of every cell."""
+        return 1.0 / (1.0 + np.exp(-self.logodds))
+
+    def state(self) -> np.ndarray:
+        """int8 array of FREE (0), OCCUPIED (1) and UNKNOWN (-1)."""
+        return classify(self.logodds, self.l_occupied, self.l_free)
+
+    def counts(self) -> dict[str, int]:
+        """Number of free, occupied and unknown cells."""
+        st = self.state()
+        return {"free": int(np.count_nonzero(st == FREE)),
+                "occupied": int(np.count_nonzero(st == OCCUPIED)),
+                "unknown": int(np.count_nonzero(st == UNKNOWN))}
+
+
+def classify(logodds: np.ndarray, l_occupied: float, l_free: float) -> np.ndarray:
+    """Trinary state of log-odds values given the occupied and free log-odds thresholds."""
+    st = np.full(np.shape(logodds), UNKNOWN, dtype=np.int8)
+    st[logodds > l_occupied] = OCCUPIED
+    st[logodds < l_free] = FREE
+    return st
