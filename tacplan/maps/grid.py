@@ -122,7 +122,8 @@ def box_vertices(pose: Pose2, length_m: float, width_m: float,
                  offset_x_m: float = 0.0) -> np.ndarray:
     """Corners (4, 2) of a box centred ``offset_x_m`` ahead of ``pose``, CCW."""
     hl, hw = length_m / 2.0, width_m / 2.0
-    local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]]) + [offset_x_m, 0.0]
+    local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+    local[:, 0] += offset_x_m
     c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
     rot = np.array([[c, -s], [s, c]])
     return local @ rot.T + [pose.x_m, pose.y_m]
@@ -159,11 +160,20 @@ class RaySet:
         self.n = max(1, round(horizon_m / step_m))
         self.horizon_m = self.n * self.step_m
         self.s = self.step_m * np.arange(1, self.n + 1, dtype=np.float64)
+        self.index_grid = np.arange(self.n, dtype=np.int64)[None, :]
+        self._s_cells_for = math.nan
+        self._s_cells_cache = self.s
         if len(self.rel_headings) > 1:
             d = np.diff(np.sort(self.rel_headings))
             self.bin_width_rad = float(d.min()) if d.size else 2 * math.pi
         else:
             self.bin_width_rad = 2 * math.pi
+
+    def _s_cells(self, resolution_m: float) -> np.ndarray:
+        if self._s_cells_for != resolution_m:
+            self._s_cells_cache = self.s / resolution_m
+            self._s_cells_for = resolution_m
+        return self._s_cells_cache
 
     @property
     def count(self) -> int:
@@ -177,14 +187,18 @@ class RaySet:
     def sample(self, pose: Pose2, geom: GridGeometry) -> tuple[np.ndarray, np.ndarray]:
         """Flat cell indices (R, n) of every sample and a mask of the in-grid ones.
 
-        Out-of-grid samples get index 0 and ``False`` in the mask.
+        Out-of-grid samples get index ``geom.size`` (one past the last cell: the sentinel
+        of padded storage) and ``False`` in the mask.
         """
         th = pose.yaw_rad + self.rel_headings
         r = geom.resolution_m
-        fx = (pose.x_m - geom.origin_x_m) / r + np.cos(th)[:, None] * (self.s / r)
-        fy = (pose.y_m - geom.origin_y_m) / r + np.sin(th)[:, None] * (self.s / r)
-        ix = np.floor(fx).astype(np.int64)
-        iy = np.floor(fy).astype(np.int64)
-        ok = (ix >= 0) & (ix < geom.nx) & (iy >= 0) & (iy < geom.ny)
-        idx = np.where(ok, iy * geom.nx + ix, 0)
+        # One (2, R, n) array of fractional cell coordinates: x in [0], y in [1].
+        dirs = np.stack((np.cos(th), np.sin(th)))[:, :, None]
+        base = np.array([[(pose.x_m - geom.origin_x_m) / r], [(pose.y_m - geom.origin_y_m) / r]])
+        f = base[:, :, None] + dirs * self._s_cells(r)
+        ok = ((f >= 0.0) & (f < np.array([geom.nx, geom.ny], dtype=np.float64)[:, None, None])
+              ).all(axis=0)
+        i = f.astype(np.int64)
+        idx = i[1] * geom.nx + i[0]
+        idx[~ok] = geom.size
         return idx, ok

@@ -34,32 +34,44 @@ class TactileMemory:
 
     def __init__(self, shape: tuple[int, int], cfg: MemoryConfig, t_s: float = 0.0) -> None:
         self.cfg = cfg
-        self._raw = np.zeros(shape, dtype=np.float64)
-        self._flat = self._raw.reshape(-1)
+        # Storage has one spare sentinel cell past the end (always 0) for off-grid samples.
+        size = shape[0] * shape[1]
+        self._store = np.zeros(size + 1, dtype=np.float64)
+        self._flat = self._store[:size]
+        self._raw = self._flat.reshape(shape)
         self._scale = 1.0
         self.t_s = float(t_s)
         self.renormalisations = 0
+        self._last_dt = math.nan
+        self._last_factor = 1.0
 
     @property
     def shape(self) -> tuple[int, int]:
         """Grid shape ``(ny, nx)``."""
         return self._raw.shape
 
-    def step(self, dt_s: float, contact_cells: np.ndarray | None = None) -> None:
+    def step(self, dt_s: float, contact_cells: np.ndarray | int | None = None) -> None:
         """Advance one tick of ``dt_s``: decay everything, then add α at each contacted cell.
 
-        ``contact_cells`` are flat indices; a cell contacted several times in one tick still
-        receives α once (the indicator of the paper's rule).
+        ``contact_cells`` is one flat index or an array of them; a cell contacted several
+        times in one tick still receives α once (the indicator of the paper's rule).
         """
-        if dt_s < 0 or not math.isfinite(dt_s):
-            raise ValueError(f"memory step dt_s = {dt_s!r}: must be finite and >= 0")
-        self._scale *= decay_factor(dt_s, self.cfg.half_life_s)
+        if dt_s != self._last_dt:
+            if dt_s < 0 or not math.isfinite(dt_s):
+                raise ValueError(f"memory step dt_s = {dt_s!r}: must be finite and >= 0")
+            self._last_dt = dt_s
+            self._last_factor = decay_factor(dt_s, self.cfg.half_life_s)
+        self._scale *= self._last_factor
         self.t_s += dt_s
         if self._scale < self.cfg.renormalise_below:
             self._raw *= self._scale
             self._scale = 1.0
             self.renormalisations += 1
-        if contact_cells is not None and len(contact_cells):
+        if contact_cells is None:
+            return
+        if isinstance(contact_cells, int | np.integer):
+            self._flat[contact_cells] += self.cfg.alpha / self._scale
+        elif len(contact_cells):
             cells = np.unique(np.asarray(contact_cells, dtype=np.int64))
             self._flat[cells] += self.cfg.alpha / self._scale
 
@@ -76,6 +88,11 @@ class TactileMemory:
     def raw_flat(self) -> np.ndarray:
         """The stored field (flat view) — multiply by :attr:`scale` for ``M``."""
         return self._flat
+
+    @property
+    def padded_flat(self) -> np.ndarray:
+        """The stored field with the off-grid sentinel (value 0) at index ``size``."""
+        return self._store
 
     @property
     def scale(self) -> float:

@@ -33,11 +33,19 @@ class Occupancy:
         self.cfg = cfg
         self.l_occupied = logit(cfg.p_occupied)
         self.l_free = logit(cfg.p_free)
-        if logodds is None:
-            self.logodds = np.zeros(shape, dtype=np.float64)
-        else:
-            self.logodds = np.clip(np.asarray(logodds, dtype=np.float64), cfg.l_min,
-                                   cfg.l_max).reshape(shape)
+        # One spare cell past the end (always 0 = unknown) is the sentinel that vectorised
+        # ray sampling points off-grid samples at; ``logodds`` is a view of the rest.
+        size = shape[0] * shape[1]
+        self._store = np.zeros(size + 1, dtype=np.float64)
+        self.logodds = self._store[:size].reshape(shape)
+        if logodds is not None:
+            self.logodds[...] = np.clip(np.asarray(logodds, dtype=np.float64).reshape(shape),
+                                        cfg.l_min, cfg.l_max)
+
+    @property
+    def padded_flat(self) -> np.ndarray:
+        """Flat log-odds with the off-grid sentinel (value 0) at index ``size``."""
+        return self._store
 
     def add(self, flat_cells: np.ndarray, delta: float) -> np.ndarray:
         """Add ``delta`` once to each listed cell (duplicates count once), clamped.

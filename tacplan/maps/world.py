@@ -1,0 +1,234 @@
+"""The world model: occupancy + decaying tactile memory + terrain proxies, built from touch.
+
+One :class:`WorldModel` lives in the odometry frame. Each tactile sample is one tick of the
+memory (paper §4.3); a sample whose FSR reading reaches ``terrain.contact_force_n`` is a
+contact at the tentacle tip (:mod:`tacplan.maps.kinematics`). Per sample:
+
+1. the memory decays by ``2^(−dt/T½)`` and gains α at the contact cell;
+2. the contact cell's occupancy rises by ``l_hit``;
+3. when neither this sample nor the previous one touched, the triangle the arm swept
+   between them (mount, previous tip, this tip — the tips pulled back one cell) is lowered by
+   ``l_swept`` (negative evidence; sweep clearing of the memory when configured);
+4. the sample enters the terrain proxies' trailing window.
+
+Per :meth:`WorldModel.update` call, the cells under the body's footprint are lowered by
+``l_footprint``. Every change of occupancy or of memory by contact bumps :attr:`version`;
+:meth:`changed_since` lists the cells changed after a version (what incremental planners
+repair). Memory decay alone is not a change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tacplan.config import Config
+from tacplan.maps.grid import GridGeometry, RaySet, box_vertices, candidate_headings
+from tacplan.maps.kinematics import TentacleKinematics
+from tacplan.maps.memory import TactileMemory
+from tacplan.maps.occupancy import Occupancy
+from tacplan.maps.terrain import TerrainEval, TerrainProxy
+from tacplan.types import Contact, Pose2, TactileSample
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RayEval:
+    """Per-ray quantities for one pose, all arrays of the ray count.
+
+    ``headings_rad`` world frame; ``rel_headings_rad`` body frame; ``d_free_m`` the free
+    distance (≥ one step, ≤ horizon); ``confirmed_free_m`` the touch-confirmed free distance
+    (no optimism); ``j_mem`` the ray integral of M (memory units × m); ``terrain`` τ̂.
+    """
+
+    headings_rad: np.ndarray
+    rel_headings_rad: np.ndarray
+    d_free_m: np.ndarray
+    confirmed_free_m: np.ndarray
+    j_mem: np.ndarray
+    terrain: TerrainEval
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateReport:
+    """What one world update did: contacts applied and contacts dropped off the grid."""
+
+    contacts: tuple[Contact, ...]
+    dropped: int
+
+
+class WorldModel:
+    """The tactile world model on a fixed grid (odometry frame)."""
+
+    def __init__(self, config: Config, geometry: GridGeometry, t_s: float = 0.0) -> None:
+        self.config = config
+        self.geometry = geometry
+        self.occupancy = Occupancy(geometry.shape, config.occupancy)
+        self.memory = TactileMemory(geometry.shape, config.memory, t_s=t_s)
+        self.terrain = TerrainProxy(config.terrain, config.robot.tick_hz)
+        self.kinematics = TentacleKinematics(config.tentacle)
+        self.rays = RaySet(candidate_headings(config.rays.count,
+                                              math.radians(config.rays.arc_deg)),
+                           config.rays.horizon_m, geometry.resolution_m)
+        self.version = 0
+        self._changed_at = np.zeros(geometry.size, dtype=np.int64)
+        self._last_sample: TactileSample | None = None
+        self._last_t_s = float(t_s)
+        self.contacts: list[Contact] = []
+        self.dropped_contacts = 0
+
+    # -- change tracking ------------------------------------------------------------------
+    def _touch(self, cells: np.ndarray) -> None:
+        if len(cells):
+            self.version += 1
+            self._changed_at[cells] = self.version
+
+    def changed_since(self, version: int) -> np.ndarray:
+        """Flat indices of the cells whose occupancy or memory (by contact) changed after
+        ``version``."""
+        return np.flatnonzero(self._changed_at > version)
+
+    # -- updates --------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Time of the latest tick applied (s)."""
+        return self._last_t_s
+
+    def advance(self, t_s: float) -> None:
+        """Decay the memory up to ``t_s`` with no contact (a tick without samples)."""
+        dt = t_s - self._last_t_s
+        if dt > 0:
+            self.memory.step(dt)
+            self._last_t_s = t_s
+
+    def update(self, pose: Pose2, samples: list[TactileSample]) -> UpdateReport:
+        """Apply tactile samples taken at odometry pose ``pose`` (oldest first)."""
+        contacts: list[Contact] = []
+        dropped = 0
+        threshold = self.config.terrain.contact_force_n
+        geom = self.geometry
+        for smp in samples:
+            in_contact = smp.fsr_n >= threshold
+            contact_cell: int | None = None
+            cx = cy = math.nan
+            if in_contact:
+                c = self.kinematics.contact(smp, pose)
+                cx, cy = c.x_m, c.y_m
+                ix, iy = geom.world_to_cell(cx, cy)
+                if geom.in_bounds(ix, iy):
+                    contact_cell = int(iy) * geom.nx + int(ix)
+                    contacts.append(c)
+                else:
+                    dropped += 1
+            dt = smp.t_s - self._last_t_s
+            self.memory.step(max(dt, 0.0), contact_cell)
+            self._last_t_s = max(self._last_t_s, smp.t_s)
+            if contact_cell is not None:
+                cell = np.array([contact_cell])
+                self.occupancy.add(cell, self.config.occupancy.l_hit)
+                self._touch(cell)  # memory changed even where occupancy is saturated
+            prev = self._last_sample
+            if prev is not None and not in_contact and prev.fsr_n < threshold:
+                self._sweep(pose, prev, smp)
+            self.terrain.add(smp.t_s, in_contact, cx, cy, smp.fsr_n, smp.bend_rad,
+                             smp.joint_rad)
+            self._last_sample = smp
+        self.mark_footprint(pose)
+        self.contacts.extend(contacts)
+        self.dropped_contacts += dropped
+        return UpdateReport(tuple(contacts), dropped)
+
+    def _sweep(self, pose: Pose2, a: TactileSample, b: TactileSample) -> None:
+        kin = self.kinematics
+        mx, my = kin.mount_world(pose)
+        pull = self.geometry.resolution_m
+        pts = [(mx, my)]
+        for smp in (a, b):
+            tx, ty = kin.tip_world(pose, smp.joint_rad, smp.bend_rad)
+            d = math.hypot(tx - mx, ty - my)
+            f = max(d - pull, 0.0) / d if d > 0 else 0.0
+            pts.append((mx + (tx - mx) * f, my + (ty - my) * f))
+        v = np.array(pts)
+        area2 = abs((v[1, 0] - v[0, 0]) * (v[2, 1] - v[0, 1]) -
+                    (v[2, 0] - v[0, 0]) * (v[1, 1] - v[0, 1]))
+        if area2 < 1e-12:  # the arm did not move: its own line is still swept free
+            cells = self._line_cells(v[0], v[2])
+        else:
+            cells = self.geometry.cells_in_convex_polygon(v)
+        self.mark_free(cells, self.config.occupancy.l_swept)
+        factor = self.config.memory.sweep_clear_factor
+        if factor < 1.0:
+            self.memory.scale_cells(cells, factor)
+
+    def _line_cells(self, p0, p1) -> np.ndarray:
+        n = max(2, math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) /
+                             (0.5 * self.geometry.resolution_m)) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        cells, _ = self.geometry.cells_of_points(p0[0] + t * (p1[0] - p0[0]),
+                                                 p0[1] + t * (p1[1] - p0[1]))
+        return cells
+
+    def mark_free(self, flat_cells: np.ndarray, delta: float) -> None:
+        """Lower the occupancy of the listed cells by evidence ``delta`` (≤ 0)."""
+        self._touch(self.occupancy.add(flat_cells, delta))
+
+    def mark_footprint(self, pose: Pose2) -> None:
+        """The body stands at ``pose``: its footprint cells are free."""
+        rc = self.config.robot
+        cells = self.geometry.cells_in_convex_polygon(box_vertices(pose, rc.length_m,
+                                                                   rc.width_m))
+        self.mark_free(cells, self.config.occupancy.l_footprint)
+
+    def add_contact_points(self, t_s: float, x_m: np.ndarray, y_m: np.ndarray,
+                           force_n: np.ndarray | None = None) -> int:
+        """One tick at ``t_s`` whose contacts are the given world points (no tentacle pose).
+
+        Decays the memory to ``t_s``, then adds α once per contacted cell and ``l_hit`` to
+        its occupancy. Returns the number of points dropped for lying outside the grid.
+        """
+        cells, dropped = self.geometry.cells_of_points(x_m, y_m)
+        dt = t_s - self._last_t_s
+        self.memory.step(max(dt, 0.0), cells)
+        self._last_t_s = max(self._last_t_s, t_s)
+        if cells.size:
+            self.occupancy.add(cells, self.config.occupancy.l_hit)
+            self._touch(np.unique(cells))
+        forces = np.zeros(len(np.atleast_1d(x_m))) if force_n is None else np.atleast_1d(force_n)
+        ok_x, ok_y = np.atleast_1d(x_m), np.atleast_1d(y_m)
+        ix, iy = self.geometry.world_to_cell(ok_x, ok_y)
+        inside = self.geometry.in_bounds(ix, iy)
+        for x, y, f in zip(ok_x[inside], ok_y[inside], forces[inside], strict=True):
+            self.contacts.append(Contact(t_s, float(x), float(y), math.nan, math.nan, math.nan,
+                                         float(f), math.nan, math.nan))
+        self.dropped_contacts += dropped
+        return dropped
+
+    # -- queries --------------------------------------------------------------------------
+    def evaluate_rays(self, pose: Pose2, t_s: float | None = None) -> RayEval:
+        """d_free, the touch-confirmed free distance, J_mem and τ̂ for every candidate ray.
+
+        Samples lie every grid resolution ``h`` at ``s_k = k·h`` (k = 1 … n). A sample is
+        blocked when its cell is OCCUPIED, unknown when UNKNOWN or off the grid. With ``j``
+        the first blocked and ``i`` the first unknown sample index (0-based; n if none):
+        ``confirmed = min(i, j)·h``, ``d_free = clip(min((j+1)·h, i·h + optimism), h,
+        horizon)`` and ``J_mem = h·Σ_k M(s_k)`` (paper §4.3, the rectangle rule at the grid
+        resolution).
+        """
+        rays = self.rays
+        idx, _ = rays.sample(pose, self.geometry)  # off-grid samples hit the sentinel
+        n, h = rays.n, rays.step_m
+        lo = np.take(self.occupancy.padded_flat, idx)  # off-grid: sentinel 0 = unknown
+        ar = rays.index_grid
+        blocked = lo > self.occupancy.l_occupied
+        j = np.where(blocked, ar, n).min(axis=1)
+        i = np.where((lo >= self.occupancy.l_free) & ~blocked, ar, n).min(axis=1)
+        d_block = (np.minimum(j, n - 1) + 1) * h
+        d_free = np.clip(np.minimum(np.where(j < n, d_block, rays.horizon_m),
+                                    i * h + self.config.rays.optimism_m), h, rays.horizon_m)
+        confirmed = np.minimum(i, j) * h
+        j_mem = np.take(self.memory.padded_flat, idx).sum(axis=1) * (h * self.memory.scale)
+        headings = rays.headings(pose)
+        terrain = self.terrain.evaluate(self._last_t_s if t_s is None else t_s, pose.x_m,
+                                        pose.y_m, headings, rays.bin_width_rad)
+        return RayEval(headings, rays.rel_headings, d_free, confirmed, j_mem, terrain)
