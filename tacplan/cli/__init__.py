@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 
 from tacplan import __version__
@@ -18,9 +19,20 @@ from tacplan.errors import TacplanError
 COMMAND_MODULES = ["tacplan.cli.config_cmd", "tacplan.cli.map_cmd"]
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser that reads ``-1,2`` and ``-0.5`` as values, not as options.
+
+    Coordinates (``--start -1,2``, ``--bounds -1,-1,2,1``) start with a minus sign.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d)[\d.,eE+-]*$")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="tacplan", description="Planning for robots that find their way by touch.")
     parser.add_argument("--version", action="version", version=f"tacplan {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")

@@ -90,32 +90,47 @@ class GridGeometry:
         ok = self.in_bounds(ix, iy)
         return self.flat(ix[ok], iy[ok]), int(ok.size - np.count_nonzero(ok))
 
-    def cells_in_convex_polygon(self, vertices: np.ndarray) -> np.ndarray:
-        """Flat indices of the cells whose centres lie inside a convex polygon.
+    def cell_of(self, x_m: float, y_m: float) -> int | None:
+        """Flat index of the cell holding one point, or None off the grid (scalar path)."""
+        ix = math.floor((x_m - self.origin_x_m) / self.resolution_m)
+        iy = math.floor((y_m - self.origin_y_m) / self.resolution_m)
+        if 0 <= ix < self.nx and 0 <= iy < self.ny:
+            return iy * self.nx + ix
+        return None
 
-        ``vertices`` is (K, 2) in either winding; K >= 3. Boundary points count as inside.
+    def cells_in_convex_polygon(self, vertices) -> np.ndarray:
+        """Flat indices (unique, row-major order) of the cells whose centres lie inside a
+        convex polygon.
+
+        ``vertices`` is a (K, 2) array or a sequence of (x, y), in either winding; K >= 3.
+        Boundary points count as inside.
         """
-        v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
-        if len(v) < 3 or not np.all(np.isfinite(v)):
-            raise GeometryError(f"convex polygon needs >= 3 finite vertices, got {v.tolist()}")
+        v = [(float(a), float(b)) for a, b in vertices]
+        if len(v) < 3 or not all(math.isfinite(a) and math.isfinite(b) for a, b in v):
+            raise GeometryError(f"convex polygon needs >= 3 finite vertices, got {v}")
         r = self.resolution_m
-        ix0, iy0 = self.world_to_cell(v[:, 0].min(), v[:, 1].min())
-        ix1, iy1 = self.world_to_cell(v[:, 0].max(), v[:, 1].max())
-        ix0, iy0 = max(int(ix0), 0), max(int(iy0), 0)
-        ix1, iy1 = min(int(ix1), self.nx - 1), min(int(iy1), self.ny - 1)
+        ox, oy = self.origin_x_m, self.origin_y_m
+        xs = [p[0] for p in v]
+        ys = [p[1] for p in v]
+        ix0 = max(math.floor((min(xs) - ox) / r), 0)
+        iy0 = max(math.floor((min(ys) - oy) / r), 0)
+        ix1 = min(math.floor((max(xs) - ox) / r), self.nx - 1)
+        iy1 = min(math.floor((max(ys) - oy) / r), self.ny - 1)
         if ix1 < ix0 or iy1 < iy0:
             return np.empty(0, dtype=np.int64)
-        gx = self.origin_x_m + (np.arange(ix0, ix1 + 1) + 0.5) * r
-        gy = self.origin_y_m + (np.arange(iy0, iy1 + 1) + 0.5) * r
-        px, py = np.meshgrid(gx, gy)
-        e = np.roll(v, -1, axis=0) - v
-        cross = e[:, 0, None, None] * (py[None] - v[:, 1, None, None]) - \
-            e[:, 1, None, None] * (px[None] - v[:, 0, None, None])
-        area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
-        tol = 1e-12
-        inside = np.all(cross >= -tol, axis=0) if area2 >= 0 else np.all(cross <= tol, axis=0)
+        k = len(v)
+        area2 = sum(v[i][0] * v[(i + 1) % k][1] - v[(i + 1) % k][0] * v[i][1] for i in range(k))
+        sign = 1.0 if area2 >= 0 else -1.0
+        px = ox + (np.arange(ix0, ix1 + 1) + 0.5) * r  # (W,)
+        py = (oy + (np.arange(iy0, iy1 + 1) + 0.5) * r)[:, None]  # (H, 1)
+        inside = np.ones((iy1 - iy0 + 1, ix1 - ix0 + 1), dtype=bool)
+        for i in range(k):
+            (x0, y0), (x1, y1) = v[i], v[(i + 1) % k]
+            ex, ey = sign * (x1 - x0), sign * (y1 - y0)
+            # left of (or on) the edge for CCW: ex·(py − y0) − ey·(px − x0) ≥ 0
+            inside &= (ex * (py - y0)) >= (ey * (px - x0)) - 1e-12
         jy, jx = np.nonzero(inside)
-        return self.flat(jx + ix0, jy + iy0)
+        return (jy + iy0) * self.nx + (jx + ix0)
 
 
 def box_vertices(pose: Pose2, length_m: float, width_m: float,
@@ -160,7 +175,7 @@ class RaySet:
         self.n = max(1, round(horizon_m / step_m))
         self.horizon_m = self.n * self.step_m
         self.s = self.step_m * np.arange(1, self.n + 1, dtype=np.float64)
-        self.index_grid = np.arange(self.n, dtype=np.int64)[None, :]
+        self.row_index = np.arange(len(self.rel_headings))
         self._s_cells_for = math.nan
         self._s_cells_cache = self.s
         if len(self.rel_headings) > 1:
@@ -190,15 +205,23 @@ class RaySet:
         Out-of-grid samples get index ``geom.size`` (one past the last cell: the sentinel
         of padded storage) and ``False`` in the mask.
         """
-        th = pose.yaw_rad + self.rel_headings
+        idx = self.sample_cells(pose, geom)
+        return idx, idx != geom.size
+
+    def sample_cells(self, pose: Pose2, geom: GridGeometry) -> np.ndarray:
+        """Flat cell indices (R, n) of every sample; off-grid samples get ``geom.size``."""
         r = geom.resolution_m
-        # One (2, R, n) array of fractional cell coordinates: x in [0], y in [1].
-        dirs = np.stack((np.cos(th), np.sin(th)))[:, :, None]
-        base = np.array([[(pose.x_m - geom.origin_x_m) / r], [(pose.y_m - geom.origin_y_m) / r]])
-        f = base[:, :, None] + dirs * self._s_cells(r)
-        ok = ((f >= 0.0) & (f < np.array([geom.nx, geom.ny], dtype=np.float64)[:, None, None])
-              ).all(axis=0)
-        i = f.astype(np.int64)
-        idx = i[1] * geom.nx + i[0]
+        th = pose.yaw_rad + self.rel_headings
+        sc = self._s_cells(r)
+        bx = (pose.x_m - geom.origin_x_m) / r
+        by = (pose.y_m - geom.origin_y_m) / r
+        fx = bx + np.cos(th)[:, None] * sc
+        fy = by + np.sin(th)[:, None] * sc
+        reach = sc[-1] + 1.0
+        if reach <= bx < geom.nx - reach and reach <= by < geom.ny - reach:
+            # every sample is inside the grid: no per-sample bounds test
+            return fy.astype(np.int64) * geom.nx + fx.astype(np.int64)
+        ok = (fx >= 0.0) & (fx < geom.nx) & (fy >= 0.0) & (fy < geom.ny)
+        idx = fy.astype(np.int64) * geom.nx + fx.astype(np.int64)
         idx[~ok] = geom.size
-        return idx, ok
+        return idx

@@ -54,16 +54,28 @@ class TentacleKinematics:
         """The joint's position in the world frame."""
         return pose.to_world(self.cfg.mount_x_m, self.cfg.mount_y_m)
 
+    def tip_robot_scalar(self, joint_rad: float, bend_rad: float = 0.0) -> tuple[float, float]:
+        """Tip position in the robot frame for one reading (math only, no numpy)."""
+        L = self.cfg.arm_length_m
+        if self.cfg.bend_model == "rigid":
+            ax, ay = L, 0.0
+        elif abs(bend_rad) < 1e-6:
+            b = bend_rad
+            ax, ay = L * (1.0 - b * b / 6.0), L * (b / 2.0 - b**3 / 24.0)
+        else:
+            ax = L * math.sin(bend_rad) / bend_rad
+            ay = L * (1.0 - math.cos(bend_rad)) / bend_rad
+        c, s = math.cos(joint_rad), math.sin(joint_rad)
+        return self.cfg.mount_x_m + c * ax - s * ay, self.cfg.mount_y_m + s * ax + c * ay
+
     def tip_world(self, pose: Pose2, joint_rad: float, bend_rad: float = 0.0
                   ) -> tuple[float, float]:
         """Tip position in the world frame (m)."""
-        rx, ry = self.tip_robot(joint_rad, bend_rad)
-        return pose.to_world(float(rx), float(ry))
+        return pose.to_world(*self.tip_robot_scalar(joint_rad, bend_rad))
 
     def contact(self, sample: TactileSample, pose: Pose2) -> Contact:
         """The contact a sample in contact describes, at robot pose ``pose`` (world frame)."""
-        rx, ry = self.tip_robot(sample.joint_rad, sample.bend_rad)
-        rx, ry = float(rx), float(ry)
+        rx, ry = self.tip_robot_scalar(sample.joint_rad, sample.bend_rad)
         wx, wy = pose.to_world(rx, ry)
         return Contact(t_s=sample.t_s, x_m=wx, y_m=wy, rx_m=rx, ry_m=ry,
                        bearing_rad=math.atan2(ry, rx), force_n=sample.fsr_n,

@@ -47,19 +47,30 @@ class Occupancy:
         """Flat log-odds with the off-grid sentinel (value 0) at index ``size``."""
         return self._store
 
-    def add(self, flat_cells: np.ndarray, delta: float) -> np.ndarray:
+    def add(self, flat_cells: np.ndarray, delta: float, unique: bool = False) -> np.ndarray:
         """Add ``delta`` once to each listed cell (duplicates count once), clamped.
 
-        Returns the flat indices whose value actually changed.
+        ``unique=True`` promises the cells are already distinct (skips a sort). Returns the
+        flat indices whose value actually changed.
         """
-        cells = np.unique(np.asarray(flat_cells, dtype=np.int64))
+        cells = np.asarray(flat_cells, dtype=np.int64)
+        if not unique:
+            cells = np.unique(cells)
         if cells.size == 0:
             return cells
-        flat = self.logodds.reshape(-1)
+        flat = self._store
         old = flat[cells]
         new = np.clip(old + delta, self.cfg.l_min, self.cfg.l_max)
         flat[cells] = new
         return cells[new != old]
+
+    def add_one(self, cell: int, delta: float) -> bool:
+        """Add ``delta`` to one cell, clamped; True when its value changed."""
+        flat = self._store
+        old = float(flat[cell])
+        new = min(max(old + delta, self.cfg.l_min), self.cfg.l_max)
+        flat[cell] = new
+        return new != old
 
     def probability(self) -> np.ndarray:
         """Occupancy probability of every cell."""

@@ -62,12 +62,24 @@ class TerrainProxy:
         self._rows = np.zeros((self._cap, 6))
         self._n = 0
         self._prev: tuple[float, bool, float, float, float] | None = None
+        self._weights = np.array([cfg.w_r, cfg.w_k, cfg.w_s])
+        # Smoothing weights stored as e_i = exp((t_i − t_ref)/τ): the query's exp(−t/τ)
+        # cancels in R's ratio, so no exponential is evaluated per query.
+        self._e = np.zeros(self._cap)
+        self._t_ref: float | None = None
 
     def add(self, t_s: float, in_contact: bool, cx_m: float, cy_m: float, force_n: float,
             bend_rad: float, joint_rad: float) -> None:
         """Append one sample (contact point ``cx, cy`` in the world frame, if in contact)."""
         k = self._n % self._cap
         self._t[k] = t_s
+        tau = self.cfg.smoothing_tau_s
+        if self._t_ref is None:
+            self._t_ref = t_s
+        elif (t_s - self._t_ref) / tau > 300.0:  # rebase before exp overflows
+            self._e *= math.exp((self._t_ref - t_s) / tau)
+            self._t_ref = t_s
+        self._e[k] = math.exp((t_s - self._t_ref) / tau)
         self._contact[k] = in_contact
         pair = slope_ok = 0.0
         slope = rate = 0.0
@@ -87,30 +99,29 @@ class TerrainProxy:
         self._n += 1
 
     def raw(self, t_now: float, x_m: float, y_m: float, headings_rad: np.ndarray,
-            bin_width_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Un-normalised ``(R, K, S)`` per ray at time ``t_now`` seen from ``(x_m, y_m)``.
+            bin_width_rad: float) -> np.ndarray:
+        """Un-normalised features, a (3, rays) array of rows R, K, S, at time ``t_now`` seen
+        from ``(x_m, y_m)``.
 
         ``headings_rad`` must be evenly spaced by ``bin_width_rad`` (as a RaySet's are).
         """
         nr = len(headings_rad)
-        R = np.zeros(nr)
-        K = np.zeros(nr)
-        S = np.zeros(nr)
+        out = np.zeros((3, nr))
         age = t_now - self._t
         win = (age <= self.cfg.window_s) & (age >= 0.0)
         hi = np.flatnonzero(win & self._contact)
         if hi.size == 0:
-            return R, K, S
-        inv_tau = 1.0 / self.cfg.smoothing_tau_s
-        wsum = np.exp(age[win] * -inv_tau).sum()
+            return out
+        ew = self._e
         rows = self._rows[hi]
         bins = self._bin(rows[:, _CX], rows[:, _CY], x_m, y_m, headings_rad, bin_width_rad)
         okb = bins >= 0
-        R += np.bincount(bins[okb], weights=np.exp(age[hi[okb]] * -inv_tau), minlength=nr)
-        R /= wsum
-        sel = (rows[:, _PAIR] > 0) & okb
+        if not okb.all():
+            hi, rows, bins = hi[okb], rows[okb], bins[okb]
+        out[0] = np.bincount(bins, weights=ew[hi], minlength=nr) / ew[win].sum()
+        sel = rows[:, _PAIR] > 0
         if not sel.any():
-            return R, K, S
+            return out
         pb = bins[sel]
         rows = rows[sel]
         # S: population variance of the joint rate per bin (two-pass).
@@ -119,7 +130,7 @@ class TerrainProxy:
         n1 = np.maximum(cnt, 1)
         mean = np.bincount(pb, weights=rates, minlength=nr) / n1
         var = np.bincount(pb, weights=(rates - mean[pb]) ** 2, minlength=nr) / n1
-        S[:] = np.where(cnt >= 2, var, 0.0)
+        out[2] = np.where(cnt >= 2, var, 0.0)
         # K: median force/bend slope per bin, by one lexsort.
         sok = rows[:, _SLOPE_OK] > 0
         if sok.any():
@@ -131,17 +142,17 @@ class TerrainProxy:
             present = np.flatnonzero(kcnt)
             c = kcnt[present]
             starts = np.cumsum(kcnt)[present] - c
-            K[present] = 0.5 * (slopes[starts + (c - 1) // 2] + slopes[starts + c // 2])
-        return R, K, S
+            out[1, present] = 0.5 * (slopes[starts + (c - 1) // 2] + slopes[starts + c // 2])
+        return out
 
     def evaluate(self, t_now: float, x_m: float, y_m: float, headings_rad: np.ndarray,
                  bin_width_rad: float) -> TerrainEval:
         """τ̂ per ray with the normalised components (all in [0, 1])."""
-        R, K, S = self.raw(t_now, x_m, y_m, headings_rad, bin_width_rad)
-        eps = self.cfg.eps
-        Rn, Kn, Sn = minmax(R, eps), minmax(K, eps), minmax(S, eps)
-        tau = self.cfg.w_r * Rn + self.cfg.w_k * Kn + self.cfg.w_s * Sn
-        return TerrainEval(tau, Rn, Kn, Sn)
+        raw = self.raw(t_now, x_m, y_m, headings_rad, bin_width_rad)
+        lo = raw.min(axis=1, keepdims=True)
+        norm = (raw - lo) / (raw.max(axis=1, keepdims=True) - lo + self.cfg.eps)
+        tau = self._weights @ norm
+        return TerrainEval(tau, norm[0], norm[1], norm[2])
 
     @staticmethod
     def _bin(cx, cy, x_m, y_m, headings_rad, bin_width_rad) -> np.ndarray:

@@ -6,15 +6,19 @@ contact at the tentacle tip (:mod:`tacplan.maps.kinematics`). Per sample:
 
 1. the memory decays by ``2^(−dt/T½)`` and gains α at the contact cell;
 2. the contact cell's occupancy rises by ``l_hit``;
-3. when neither this sample nor the previous one touched, the triangle the arm swept
-   between them (mount, previous tip, this tip — the tips pulled back one cell) is lowered by
-   ``l_swept`` (negative evidence; sweep clearing of the memory when configured);
+3. while the tip touches nothing, once the joint has turned by one cell at the tip
+   (``resolution / arm_length`` rad) since the last contact-free sample swept from, the
+   triangle between them (mount, that tip, this tip — the tips pulled back one cell) is
+   lowered by ``l_swept`` (negative evidence; sweep clearing of the memory when configured);
+   a contact restarts the sweep;
 4. the sample enters the terrain proxies' trailing window.
 
-Per :meth:`WorldModel.update` call, the cells under the body's footprint are lowered by
-``l_footprint``. Every change of occupancy or of memory by contact bumps :attr:`version`;
-:meth:`changed_since` lists the cells changed after a version (what incremental planners
-repair). Memory decay alone is not a change.
+Per :meth:`WorldModel.update` call, when the body has moved half a cell or turned 2° since
+the footprint was last marked, the cells under it are lowered by ``l_footprint`` (one
+observation per new placement, not one per tick of standing still). Every change of
+occupancy or of memory by contact bumps :attr:`version`; :meth:`changed_since` lists the
+cells changed after a version (what incremental planners repair). Memory decay alone is not
+a change.
 """
 
 from __future__ import annotations
@@ -30,7 +34,10 @@ from tacplan.maps.kinematics import TentacleKinematics
 from tacplan.maps.memory import TactileMemory
 from tacplan.maps.occupancy import Occupancy
 from tacplan.maps.terrain import TerrainEval, TerrainProxy
-from tacplan.types import Contact, Pose2, TactileSample
+from tacplan.types import Contact, Pose2, TactileSample, wrap_angle
+
+# The footprint is re-marked after the body moved half a cell or turned this much.
+_FOOTPRINT_TURN_RAD = math.radians(2.0)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -73,7 +80,9 @@ class WorldModel:
                            config.rays.horizon_m, geometry.resolution_m)
         self.version = 0
         self._changed_at = np.zeros(geometry.size, dtype=np.int64)
-        self._last_sample: TactileSample | None = None
+        self._anchor: TactileSample | None = None  # last contact-free sample swept from
+        self._sweep_step = geometry.resolution_m / config.tentacle.arm_length_m
+        self._footprint_pose: Pose2 | None = None
         self._last_t_s = float(t_s)
         self.contacts: list[Contact] = []
         self.dropped_contacts = 0
@@ -107,39 +116,46 @@ class WorldModel:
         contacts: list[Contact] = []
         dropped = 0
         threshold = self.config.terrain.contact_force_n
-        geom = self.geometry
+        l_hit = self.config.occupancy.l_hit
         for smp in samples:
             in_contact = smp.fsr_n >= threshold
-            contact_cell: int | None = None
+            cell: int | None = None
             cx = cy = math.nan
             if in_contact:
                 c = self.kinematics.contact(smp, pose)
                 cx, cy = c.x_m, c.y_m
-                ix, iy = geom.world_to_cell(cx, cy)
-                if geom.in_bounds(ix, iy):
-                    contact_cell = int(iy) * geom.nx + int(ix)
-                    contacts.append(c)
-                else:
+                cell = self.geometry.cell_of(cx, cy)
+                if cell is None:
                     dropped += 1
+                else:
+                    contacts.append(c)
             dt = smp.t_s - self._last_t_s
-            self.memory.step(max(dt, 0.0), contact_cell)
+            self.memory.step(dt if dt > 0 else 0.0, cell)
             self._last_t_s = max(self._last_t_s, smp.t_s)
-            if contact_cell is not None:
-                cell = np.array([contact_cell])
-                self.occupancy.add(cell, self.config.occupancy.l_hit)
-                self._touch(cell)  # memory changed even where occupancy is saturated
-            prev = self._last_sample
-            if prev is not None and not in_contact and prev.fsr_n < threshold:
-                self._sweep(pose, prev, smp)
+            if cell is not None:
+                self.occupancy.add_one(cell, l_hit)
+                self.version += 1  # memory changed even where occupancy is saturated
+                self._changed_at[cell] = self.version
+            if in_contact:
+                self._anchor = None
+            elif self._anchor is None:
+                self._anchor = smp
+            elif abs(wrap_angle(smp.joint_rad - self._anchor.joint_rad)) >= self._sweep_step:
+                self._sweep(pose, self._anchor, smp)
+                self._anchor = smp
             self.terrain.add(smp.t_s, in_contact, cx, cy, smp.fsr_n, smp.bend_rad,
                              smp.joint_rad)
-            self._last_sample = smp
-        self.mark_footprint(pose)
+        fp = self._footprint_pose
+        if (fp is None or math.hypot(pose.x_m - fp.x_m, pose.y_m - fp.y_m) >=
+                0.5 * self.geometry.resolution_m or
+                abs(wrap_angle(pose.yaw_rad - fp.yaw_rad)) >= _FOOTPRINT_TURN_RAD):
+            self.mark_footprint(pose)
         self.contacts.extend(contacts)
         self.dropped_contacts += dropped
         return UpdateReport(tuple(contacts), dropped)
 
     def _sweep(self, pose: Pose2, a: TactileSample, b: TactileSample) -> None:
+        """Mark free the triangle the arm swept from sample ``a`` to ``b`` (no contact)."""
         kin = self.kinematics
         mx, my = kin.mount_world(pose)
         pull = self.geometry.resolution_m
@@ -149,13 +165,11 @@ class WorldModel:
             d = math.hypot(tx - mx, ty - my)
             f = max(d - pull, 0.0) / d if d > 0 else 0.0
             pts.append((mx + (tx - mx) * f, my + (ty - my) * f))
-        v = np.array(pts)
-        area2 = abs((v[1, 0] - v[0, 0]) * (v[2, 1] - v[0, 1]) -
-                    (v[2, 0] - v[0, 0]) * (v[1, 1] - v[0, 1]))
-        if area2 < 1e-12:  # the arm did not move: its own line is still swept free
-            cells = self._line_cells(v[0], v[2])
+        (x0, y0), (x1, y1), (x2, y2) = pts
+        if abs((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)) < 1e-12:
+            cells = self._line_cells(pts[0], pts[2])  # degenerate: the arm's own line
         else:
-            cells = self.geometry.cells_in_convex_polygon(v)
+            cells = self.geometry.cells_in_convex_polygon(pts)
         self.mark_free(cells, self.config.occupancy.l_swept)
         factor = self.config.memory.sweep_clear_factor
         if factor < 1.0:
@@ -170,8 +184,8 @@ class WorldModel:
         return cells
 
     def mark_free(self, flat_cells: np.ndarray, delta: float) -> None:
-        """Lower the occupancy of the listed cells by evidence ``delta`` (≤ 0)."""
-        self._touch(self.occupancy.add(flat_cells, delta))
+        """Lower the occupancy of the listed (distinct) cells by evidence ``delta`` (≤ 0)."""
+        self._touch(self.occupancy.add(flat_cells, delta, unique=True))
 
     def mark_footprint(self, pose: Pose2) -> None:
         """The body stands at ``pose``: its footprint cells are free."""
@@ -179,6 +193,7 @@ class WorldModel:
         cells = self.geometry.cells_in_convex_polygon(box_vertices(pose, rc.length_m,
                                                                    rc.width_m))
         self.mark_free(cells, self.config.occupancy.l_footprint)
+        self._footprint_pose = pose
 
     def add_contact_points(self, t_s: float, x_m: np.ndarray, y_m: np.ndarray,
                            force_n: np.ndarray | None = None) -> int:
@@ -216,16 +231,19 @@ class WorldModel:
         resolution).
         """
         rays = self.rays
-        idx, _ = rays.sample(pose, self.geometry)  # off-grid samples hit the sentinel
+        idx = rays.sample_cells(pose, self.geometry)  # off-grid samples hit the sentinel
         n, h = rays.n, rays.step_m
         lo = np.take(self.occupancy.padded_flat, idx)  # off-grid: sentinel 0 = unknown
-        ar = rays.index_grid
+        rows = rays.row_index
         blocked = lo > self.occupancy.l_occupied
-        j = np.where(blocked, ar, n).min(axis=1)
-        i = np.where((lo >= self.occupancy.l_free) & ~blocked, ar, n).min(axis=1)
-        d_block = (np.minimum(j, n - 1) + 1) * h
-        d_free = np.clip(np.minimum(np.where(j < n, d_block, rays.horizon_m),
-                                    i * h + self.config.rays.optimism_m), h, rays.horizon_m)
+        j = blocked.argmax(axis=1)
+        j[~blocked[rows, j]] = n  # no blocked sample on the ray
+        unknown = (lo >= self.occupancy.l_free) & ~blocked
+        i = unknown.argmax(axis=1)
+        i[~unknown[rows, i]] = n
+        d_block = np.where(j < n, (j + 1) * h, rays.horizon_m)
+        d_free = np.clip(np.minimum(d_block, i * h + self.config.rays.optimism_m), h,
+                         rays.horizon_m)
         confirmed = np.minimum(i, j) * h
         j_mem = np.take(self.memory.padded_flat, idx).sum(axis=1) * (h * self.memory.scale)
         headings = rays.headings(pose)
