@@ -143,6 +143,60 @@ class RobotConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class PolicyConfig:
+    """The reactive costs M1–M3 (paper §4.1–4.3), the route term and command shaping."""
+
+    lambda_tau: float = _f(_non_negative, "weight of the terrain proxy τ̂ (M2, M3)")
+    lambda_m: float = _f(_non_negative, "weight of the memory term (M3)")
+    lambda_g: float = _f(_non_negative, "route term weight: λ_g·|wrap(θ − θ_ref)|/π")
+    mem_norm: str = _f(_choice("saturate", "raw"), "J_mem → J_mem/(J_mem + j_mem_half) or raw")
+    j_mem_half: float = _f(_positive, "J_mem (memory·m) at which the saturated term is 1/2")
+    omega_gain_per_s: float = _f(_positive, "ω = gain · heading error, clamped")
+    v_zero_heading_deg: float = _f(lambda v: None if 0 < v <= 180 else "must be in (0, 180]",
+                                   "heading error at which forward speed reaches 0")
+    stop_distance_m: float = _f(_non_negative, "no forward motion into a d_free below this")
+    contact_speed_factor: float = _f(_unit_closed, "v multiplier while contact is recent")
+    contact_hold_s: float = _f(_non_negative, "how long a contact keeps the speed reduced")
+
+
+@dataclass(frozen=True, slots=True)
+class TvfhConfig:
+    """VFH+ (Ulrich & Borenstein 1998) on the tactile occupancy grid."""
+
+    sector_deg: float = _f(lambda v: None if 0 < v <= 90 and abs(360 / v - round(360 / v)) < 1e-9
+                           else "must divide 360 and be in (0, 90]")
+    window_radius_m: float = _f(_positive)
+    robot_radius_m: float = _f(_positive)
+    safety_m: float = _f(_non_negative)
+    magnitude_a: float = _f(lambda v: None if v >= 1 else "must be >= 1")
+    threshold_low: float = _f(_non_negative)
+    threshold_high: float = _f(_positive)
+    wide_valley_sectors: int = _f(lambda v: None if v >= 2 else "must be >= 2")
+    mu1: float = _f(_non_negative)
+    mu2: float = _f(_non_negative)
+    mu3: float = _f(_non_negative)
+
+    def cross_checks(self) -> list[tuple[str, str]]:
+        out = []
+        if not self.threshold_low <= self.threshold_high:
+            out.append(("threshold_low", f"threshold_low ({self.threshold_low}) <= "
+                                         f"threshold_high ({self.threshold_high}) must hold"))
+        if not self.mu1 > self.mu2 + self.mu3:
+            out.append(("mu1", f"mu1 ({self.mu1}) > mu2 + mu3 ({self.mu2 + self.mu3}) must hold"))
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class CbvConfig:
+    """The camera baseline CB-V: its own occupancy grid fed by camera detections."""
+
+    resolution_m: float = _f(_positive)
+    l_hit: float = _f(_positive)
+    l_free: float = _f(lambda v: None if v <= 0 else "must be <= 0")
+    max_range_m: float = _f(_positive)
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """The whole resolved configuration."""
 
@@ -153,6 +207,9 @@ class Config:
     terrain: TerrainConfig
     tentacle: TentacleConfig
     robot: RobotConfig
+    policy: PolicyConfig
+    tvfh: TvfhConfig
+    cbv: CbvConfig
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (loadable by :func:`load_config`)."""
