@@ -241,8 +241,8 @@ class WorldModel:
         unknown = (lo >= self.occupancy.l_free) & ~blocked
         i = unknown.argmax(axis=1)
         i[~unknown[rows, i]] = n
-        d_block = np.where(j < n, (j + 1) * h, rays.horizon_m)
-        d_free = np.clip(np.minimum(d_block, i * h + self.config.rays.optimism_m), h,
+        # j = n (nothing blocked) gives (n+1)·h > horizon, which the clip caps
+        d_free = np.clip(np.minimum((j + 1) * h, i * h + self.config.rays.optimism_m), h,
                          rays.horizon_m)
         confirmed = np.minimum(i, j) * h
         j_mem = np.take(self.memory.padded_flat, idx).sum(axis=1) * (h * self.memory.scale)
