@@ -7,8 +7,9 @@ centre line and reports:
   the centre line, searched in a window around the last one so the figure-8's crossing is
   not ambiguous; a closed route keeps counting across laps);
 - ``repetitions``: for a closed route, the number of times the point crossed the start line
-  in the direction of travel after winding around every required loop centre by at least
-  ``(1 − winding_tolerance)·2π`` in its direction since the last repetition (the DHS rule:
+  in the direction of travel after, since the last repetition, winding around every
+  required loop centre by at least ``(1 − winding_tolerance)·2π`` in its direction and
+  advancing at least ``(1 − winding_tolerance)`` of the centre-line length (the DHS rule:
   both pylons looped in opposite directions, back across the start line); for an open route,
   1 once the finish line is crossed in the direction of travel;
 - ``left_course``: the point is outside the course boundary or farther than the route's
@@ -93,6 +94,7 @@ class RouteTracker:
         self._s = self._project(x_m, y_m, None)[0]
         self._s_start = self._s
         self._total = 0.0
+        self._total_at_rep = 0.0
         self._max_total = 0.0
         self._last = (x_m, y_m)
         self._wind = [0.0] * len(route.loops)
@@ -191,10 +193,14 @@ class RouteTracker:
                 self.finished = True
             return
         need = (1.0 - self.winding_tolerance) * 2 * math.pi
-        if all(w * lp.turn >= need for w, lp in zip(self._wind, self.route.loops,
-                                                     strict=True)):
+        wound = all(w * lp.turn >= need for w, lp in zip(self._wind, self.route.loops,
+                                                          strict=True))
+        advanced = self._total - self._total_at_rep >= \
+            (1.0 - self.winding_tolerance) * self.length_m
+        if wound and advanced:
             self.repetitions += 1
             self._wind = [0.0] * len(self.route.loops)
+            self._total_at_rep = self._total
 
     def windings_rad(self) -> tuple[float, ...]:
         """Accumulated winding angle (rad, CCW positive) around each loop centre since the

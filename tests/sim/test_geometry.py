@@ -3,7 +3,7 @@
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tacplan.sim.geometry import (
@@ -94,6 +94,11 @@ def test_ray_cast_matches_marching(data):
         inside = np.any(np.hypot(pts[:, 0:1] - sc.cc[:, 0], pts[:, 1:2] - sc.cc[:, 1])
                         < sc.cr, axis=1)
         d = np.where(inside, 0.0, d)
+    # A ray starting on the geometry, or running along a segment, is out of scope.
+    assume(d[0] > 1e-6)
+    ux, uy = math.cos(th), math.sin(th)
+    along_seg = np.abs(ux * sc.d[:, 1] - uy * sc.d[:, 0]) < 1e-9
+    assume(not np.any(along_seg))
     if math.isfinite(r):
         k = round(r / 0.001)
         assert d[min(k, 5000)] < 2e-3
