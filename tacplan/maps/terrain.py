@@ -63,23 +63,12 @@ class TerrainProxy:
         self._n = 0
         self._prev: tuple[float, bool, float, float, float] | None = None
         self._weights = np.array([cfg.w_r, cfg.w_k, cfg.w_s])
-        # Smoothing weights stored as e_i = exp((t_i − t_ref)/τ): the query's exp(−t/τ)
-        # cancels in R's ratio, so no exponential is evaluated per query.
-        self._e = np.zeros(self._cap)
-        self._t_ref: float | None = None
 
     def add(self, t_s: float, in_contact: bool, cx_m: float, cy_m: float, force_n: float,
             bend_rad: float, joint_rad: float) -> None:
         """Append one sample (contact point ``cx, cy`` in the world frame, if in contact)."""
         k = self._n % self._cap
         self._t[k] = t_s
-        tau = self.cfg.smoothing_tau_s
-        if self._t_ref is None:
-            self._t_ref = t_s
-        elif (t_s - self._t_ref) / tau > 300.0:  # rebase before exp overflows
-            self._e *= math.exp((self._t_ref - t_s) / tau)
-            self._t_ref = t_s
-        self._e[k] = math.exp((t_s - self._t_ref) / tau)
         self._contact[k] = in_contact
         pair = slope_ok = 0.0
         slope = rate = 0.0
@@ -112,7 +101,8 @@ class TerrainProxy:
         hi = np.flatnonzero(win & self._contact)
         if hi.size == 0:
             return out
-        ew = self._e
+        ew = np.zeros(self._cap)  # weights relative to t_now: robust to any clock jump
+        ew[win] = np.exp(age[win] * (-1.0 / self.cfg.smoothing_tau_s))
         rows = self._rows[hi]
         bins = self._bin(rows[:, _CX], rows[:, _CY], x_m, y_m, headings_rad, bin_width_rad)
         okb = bins >= 0
@@ -160,7 +150,7 @@ class TerrainProxy:
         nr = len(headings_rad)
         bearing = np.arctan2(cy - y_m, cx - x_m)
         rel = (bearing - headings_rad[0]) % (2 * math.pi)
-        full = nr * bin_width_rad >= 2 * math.pi - 1e-9
+        full = abs(nr * bin_width_rad - 2 * math.pi) < 1e-9  # the rays tile the circle
         if full:
             return np.rint(rel / bin_width_rad).astype(np.int64) % nr
         rel = np.where(rel > math.pi + 0.5 * (nr - 1) * bin_width_rad, rel - 2 * math.pi, rel)

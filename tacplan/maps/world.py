@@ -167,7 +167,8 @@ class WorldModel:
             pts.append((mx + (tx - mx) * f, my + (ty - my) * f))
         (x0, y0), (x1, y1), (x2, y2) = pts
         if abs((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)) < 1e-12:
-            cells = self._line_cells(pts[0], pts[2])  # degenerate: the arm's own line
+            far = max(pts[1:], key=lambda p: math.hypot(p[0] - x0, p[1] - y0))
+            cells = self._line_cells(pts[0], far)  # degenerate: the arm's own line
         else:
             cells = self.geometry.cells_in_convex_polygon(pts)
         self.mark_free(cells, self.config.occupancy.l_swept)

@@ -185,11 +185,6 @@ def _pulse_train(tp: TerrainProxy, k0: int, k1: int) -> None:
         tp.add(k / 83, touch, 1.0 if touch else NAN, 0.0 if touch else NAN, 2.0, 0.0, 0.0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: terrain.py add()/raw(): R's weights are stored as exp((t_i − t_ref)/τ) and t_ref "
-    "is rebased to any sample more than 300·τ after it, so one future-dated sample (clock "
-    "glitch) makes every later weight underflow to 0 and R = 0/0 = NaN for all rays"))
-@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_one_future_dated_sample_does_not_poison_roughness():
     tp = TerrainProxy(DEFAULT.terrain, 83.0)
     _pulse_train(tp, 0, 100)
@@ -204,11 +199,6 @@ def test_one_future_dated_sample_does_not_poison_roughness():
     np.testing.assert_allclose(R, [0.0, 0.0, r_east, 0.0], rtol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: terrain.py TerrainProxy._bin: when rays × spacing exceeds 2π for a partial arc "
-    "(e.g. 4 rays over 300°, spacing 100°) the 'full circle' branch wraps with % nr as if "
-    "the headings tiled 2π, so a bearing of −170° goes to the ray at +150° (40° away) and "
-    "not to the ray at −150° (20° away, inside its bin ±50°)"))
 def test_bins_partial_arc_wider_than_the_circle():
     heads = candidate_headings(4, math.radians(300.0))  # -150, -50, 50, 150 deg
     rays = RaySet(heads, 1.0, 0.05)

@@ -307,12 +307,6 @@ def test_degenerate_sweep_marks_the_arm_line_once():
     assert mem[~np.isin(np.arange(GEOM.size), list(marked | foot_flat))] == pytest.approx(keep)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: world.py WorldModel._sweep degenerate branch marks _line_cells(pts[0], pts[2]), "
-    "the line from the mount to the CURRENT sample's pulled-back tip only; when the tips "
-    "are collinear with the mount the swept triangle is the segment to the FARTHER tip, so "
-    "when the anchor's tip is farther (anchor straight, current bent) the outer cells are "
-    "not marked"))
 def test_degenerate_sweep_reaches_the_farther_tip():
     cfg = DEFAULT
     world = WorldModel(cfg, GEOM)
