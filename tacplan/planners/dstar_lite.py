@@ -288,26 +288,51 @@ class DStarLitePlanner:
                             qkey[s] = -1
             else:
                 # Underconsistent: raise g to inf and re-derive rhs of those that used u.
+                # UpdateVertex is needed only where rhs changed (g did not).
                 g_old = gu
                 g[u] = inf
-                qkey[u] = -1
+                touched = []
                 if not blocked[u]:
                     hau, hdu = ha[u], hd[u]
                     for off in axial:
                         s = u + off
                         if blocked[s] or s == goal:
                             continue
-                        if rhs[s] == g_old + hau + ha[s]:
-                            rhs[s] = rhs_of(s)
-                        self._update_vertex(s)
+                        rs = rhs[s]
+                        if rs == g_old + hau + ha[s]:
+                            nr = rhs_of(s)
+                            if nr != rs:
+                                rhs[s] = nr
+                                touched.append(s)
                     for off, sa, sb2 in diagonal:
                         s = u + off
                         if blocked[s] or s == goal or blocked[u + sa] or blocked[u + sb2]:
                             continue
-                        if rhs[s] == g_old + hdu + hd[s]:
-                            rhs[s] = rhs_of(s)
-                        self._update_vertex(s)
-                self._update_vertex(u)
+                        rs = rhs[s]
+                        if rs == g_old + hdu + hd[s]:
+                            nr = rhs_of(s)
+                            if nr != rs:
+                                rhs[s] = nr
+                                touched.append(s)
+                touched.append(u)
+                for s in touched:
+                    gs, rs = g[s], rhs[s]
+                    if gs == rs:
+                        qkey[s] = -1
+                        continue
+                    m = gs if gs < rs else rs
+                    dx = xs[s] - sx
+                    if dx < 0:
+                        dx = -dx
+                    dy = ys[s] - sy
+                    if dy < 0:
+                        dy = -dy
+                    h = hax * (dx - dy) + hdg * dy if dx > dy else hax * (dy - dx) + hdg * dx
+                    key = ((m + h + km) << kb) | m
+                    if qkey[s] != key:
+                        qkey[s] = key
+                        qkm[s] = km
+                        heappush(heap, (key << sb) | s)
         return True, expansions
 
     def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> PlanResult:
