@@ -12,7 +12,8 @@ of the last ``window_s`` seconds of tactile samples:
   consecutive samples of one contact episode (both in contact, ``|Δβ| ≥ min_dbend_rad``) in
   the window whose later sample lies in the bin; 0 when there is none.
 - **Smoothness** ``S(θ)``: the population variance of the encoder joint rate ``Δφ/Δt``
-  over the same consecutive in-contact pairs of the bin in the window; 0 with fewer than 2.
+  over all consecutive in-contact pairs of the bin in the window (the ``|Δβ|`` condition is
+  K's only); 0 with fewer than 2. A pair belongs to the window when its later sample does.
 
 Each raw feature is min–max normalised across the rays: ``(x − min)/(max − min + ε)``, and
 ``τ̂ = w_r R + w_k K + w_s S ∈ [0, 1]`` with ``w_r + w_k + w_s = 1``.

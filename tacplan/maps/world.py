@@ -16,9 +16,9 @@ contact at the tentacle tip (:mod:`tacplan.maps.kinematics`). Per sample:
 Per :meth:`WorldModel.update` call, when the body has moved half a cell or turned 2° since
 the footprint was last marked, the cells under it are lowered by ``l_footprint`` (one
 observation per new placement, not one per tick of standing still). Every change of
-occupancy or of memory by contact bumps :attr:`version`; :meth:`changed_since` lists the
-cells changed after a version (what incremental planners repair). Memory decay alone is not
-a change.
+occupancy, of memory by contact or by sweep clearing bumps :attr:`version`;
+:meth:`changed_since` lists the cells changed after a version (what incremental planners
+repair). Memory decay alone is not a change.
 """
 
 from __future__ import annotations
@@ -173,8 +173,9 @@ class WorldModel:
             cells = self.geometry.cells_in_convex_polygon(pts)
         self.mark_free(cells, self.config.occupancy.l_swept)
         factor = self.config.memory.sweep_clear_factor
-        if factor < 1.0:
+        if factor < 1.0 and len(cells):
             self.memory.scale_cells(cells, factor)
+            self._touch(cells)  # the memory-weighted cost of these cells changed
 
     def _line_cells(self, p0, p1) -> np.ndarray:
         n = max(2, math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) /
