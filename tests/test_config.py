@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 
 import pytest
@@ -24,7 +25,9 @@ def test_default_file_is_complete_and_round_trips(tmp_path):
     assert again.digest() == DEFAULT.digest()
     # every key of default.toml is a field and vice versa
     raw = tomllib.loads(default_toml_text())
-    assert set(raw) == {"grid", "occupancy", "memory", "rays", "terrain", "tentacle", "robot"}
+    assert set(raw) == {f.name for f in dataclasses.fields(Config)}
+    for name, section in raw.items():
+        assert set(section) == {f.name for f in dataclasses.fields(getattr(DEFAULT, name))}
 
 
 def test_override_subset(tmp_path):

@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("map", metavar="MAP", help="contact map: .npz or ROS map_server .yaml")
     p.add_argument("--planner", choices=sorted(PLANNERS), default="dstar")
     p.add_argument("--start", required=True, metavar="X,Y",
-                   help="start position (m); write --start=-1,2 when X is negative")
+                   help="start position (m)")
     p.add_argument("--goal", required=True, metavar="X,Y", help="goal position (m)")
     p.add_argument("--budget-s", type=float, metavar="S",
                    help="time budget (default: none for dstar/astar, 0.5 s for rrtstar)")
@@ -82,7 +82,7 @@ def _plan(args: argparse.Namespace) -> int:
     planner = make_planner(args.planner, field, **options)
     result = planner.plan(start, goal)
     if args.png:
-        from tacplan.plot_planners import draw_plan
+        from tacplan.plot import draw_plan
 
         draw_plan(cmap, result, args.png, start, goal,
                   title=f"{Path(args.map).name}: {args.planner}")
