@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import re
 import sys
 
@@ -56,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     except TacplanError as exc:
         print(f"tacplan: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (e.g. piped into head): not an error
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - swallow the final flush
+        return 0
     except KeyboardInterrupt:
         print("tacplan: interrupted", file=sys.stderr)
         return 130
