@@ -1,0 +1,1 @@
+"""Experiments: trial metrics (``metrics``), and later campaigns, statistics and reports."""
