@@ -19,6 +19,7 @@ import numpy as np
 from tacplan.errors import GeometryError
 
 _EPS = 1e-12
+_TINY = 1e-300  # guards divisions by squared lengths without biasing short segments
 
 
 def _as_points(a, name: str) -> np.ndarray:
@@ -47,7 +48,7 @@ def segment_intersection(p0, p1, a, b) -> tuple[np.ndarray, np.ndarray, np.ndarr
     denom = r[..., 0] * s[..., 1] - r[..., 1] * s[..., 0]
     tn = qp[..., 0] * s[..., 1] - qp[..., 1] * s[..., 0]
     un = qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = tn / denom
         u = un / denom
     par = np.abs(denom) < _EPS
@@ -64,14 +65,14 @@ def segment_intersection(p0, p1, a, b) -> tuple[np.ndarray, np.ndarray, np.ndarr
         ov = col & (hi >= 0.0) & (lo <= 1.0)
         t0 = np.clip(lo, 0.0, 1.0)
         t = np.where(ov, t0, t)
-        ss = np.maximum(np.sum(s * s, axis=-1), _EPS)
+        ss = np.maximum(np.sum(s * s, axis=-1), _TINY)
         pt = p0 + t0[..., None] * r
         u = np.where(ov, np.sum((pt - a) * s, axis=-1) / ss, u)
         hit = hit | ov
     # A degenerate p0→p1 is a point: it hits when it lies on a→b.
     pt_p = rr_raw <= _EPS
     if np.any(pt_p):
-        ss = np.maximum(np.sum(s * s, axis=-1), _EPS)
+        ss = np.maximum(np.sum(s * s, axis=-1), _TINY)
         uu = np.clip(np.sum((p0 - a) * s, axis=-1) / ss, 0.0, 1.0)
         e = p0 - (a + uu[..., None] * s)
         on = pt_p & (np.sum(e * e, axis=-1) <= 1e-18)
@@ -91,7 +92,7 @@ def point_segment_distance(points, a, b) -> np.ndarray:
     p = _as_points(points, "points")[:, None, :]
     a = _as_points(a, "a")[None]
     d = _as_points(b, "b")[None] - a
-    dd = np.maximum(np.sum(d * d, axis=-1), _EPS)
+    dd = np.maximum(np.sum(d * d, axis=-1), _TINY)
     t = np.clip(np.sum((p - a) * d, axis=-1) / dd, 0.0, 1.0)
     q = a + t[..., None] * d
     return np.hypot(p[..., 0] - q[..., 0], p[..., 1] - q[..., 1])
@@ -180,7 +181,7 @@ class Scene:
         self.cr = cr
         self.solids = tuple(_as_points(s, "solid") for s in solids)
         self.d = self.b - self.a
-        self.dd = np.maximum(np.sum(self.d * self.d, axis=1), _EPS)
+        self.dd = np.maximum(np.sum(self.d * self.d, axis=1), _TINY)
         for arr in (self.a, self.b, self.d, self.dd, self.cc, self.cr):
             arr.setflags(write=False)
         self.n_segments = len(self.a)
@@ -260,7 +261,7 @@ class Scene:
             sx = self.d[:, 0][None]
             sy = self.d[:, 1][None]
             den = dx * sy - dy * sx
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 t = (qx * sy - qy * sx) / den
                 u = (qx * dy - qy * dx) / den
             ok = (np.abs(den) > _EPS) & (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
@@ -310,7 +311,7 @@ class Scene:
                 return True
         if self.n_circles:
             rx, ry = x1 - x0, y1 - y0
-            rr = max(rx * rx + ry * ry, _EPS)
+            rr = max(rx * rx + ry * ry, _TINY)
             t = np.clip(((self.cc[:, 0] - x0) * rx + (self.cc[:, 1] - y0) * ry) / rr, 0.0, 1.0)
             ex = x0 + t * rx - self.cc[:, 0]
             ey = y0 + t * ry - self.cc[:, 1]

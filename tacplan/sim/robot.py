@@ -37,6 +37,7 @@ a tactile trajectory.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -134,6 +135,11 @@ class SimParams:
         return cls(sensor_hz=sc.sensor_hz, angular_accel_max_radps2=sc.angular_accel_max_radps2,
                    collision_margin_m=sc.collision_margin_m, **parts)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The parameters as the plain nested dict :meth:`from_dict` reads (for recording
+        the resolved configuration next to results)."""
+        return dataclasses.asdict(self)
+
 
 class SimRobot:
     """The simulated Eleven on ``course`` (conforms to :class:`tacplan.types.Robot`).
@@ -158,7 +164,6 @@ class SimRobot:
         self._hw = rc.width_m / 2 + params.collision_margin_m
         self._r_body = math.hypot(self._hl, self._hw)
         tc = config.tentacle
-        self._r_reach = math.hypot(tc.mount_x_m, tc.mount_y_m) + tc.arm_length_m
         self.scene = course.scene
         pose = course.start if start is None else start
         if not pose.is_finite():
@@ -184,12 +189,14 @@ class SimRobot:
         self.tentacle = Tentacle(self.scene, tc, params.tentacle)
         self.sensors = TactileSensors(params.sensors, rng)
         self.last_arm: ArmReading | None = None
+        self._last_joint = 0.0
         self._terrain: TerrainRegion = course.terrain_map.at(self._x, self._y)
         self._noise = np.empty((0, 4))
         self._k = 0
         # Broad phase: distance to the nearest geometry at (_cx, _cy), minus motion since.
         self._clear = self.scene.distance(self._x, self._y)
-        self._moved = 0.0
+        self._cx, self._cy = self._x, self._y
+        self._mclear, self._mcx, self._mcy, self._mskip = -1.0, self._x, self._y, 0
         # The camera's own stream: spawning does not consume the parent's draws.
         self.lighting = Lighting.parse(lighting)
         cam_rng = rng.spawn(1)[0]
@@ -227,20 +234,26 @@ class SimRobot:
 
     # --- Robot protocol ---------------------------------------------------------------
     def send(self, command: Command) -> None:
-        """Set the command applied from the next period on (clamped to the limits;
-        non-finite values become a stop)."""
+        """Set the command applied from the next period on (clamped to the limits; a
+        non-finite body command becomes a stop, a non-finite tentacle command a hold at 0)."""
         if not (math.isfinite(command.v_mps) and math.isfinite(command.omega_radps)):
             command = Command.stop()
+        tent = command.tentacle
+        if not all(math.isfinite(v) for v in (tent.amplitude_rad, tent.rate_hz,
+                                              tent.centre_rad)):
+            tent = Command.stop().tentacle
         rc = self.config.robot
         v = min(max(command.v_mps, -rc.v_max_mps), rc.v_max_mps)
         w = min(max(command.omega_radps, -rc.omega_max_radps), rc.omega_max_radps)
-        self._cmd = Command(v, w, command.tentacle)
+        self._cmd = Command(v, w, tent)
 
     def state(self) -> RobotState:
-        """The state at the current simulation time (odometry pose and velocities)."""
+        """The state at the current simulation time: odometry pose and velocities (as the
+        legs measure them), the last encoder reading, the body-contact flag of the last
+        period, and the true pose."""
         return RobotState(t_s=self._t, odom=Pose2(self._ox, self._oy, self._oyaw),
                           v_mps=self._v_odom, omega_radps=self._w_odom,
-                          joint_rad=self.last_arm.joint_rad if self.last_arm else 0.0,
+                          joint_rad=self._last_joint,
                           body_contact=self._body_contact,
                           true_pose=Pose2(self._x, self._y, self._yaw))
 
@@ -315,21 +328,42 @@ class SimRobot:
         tcmd = cmd.tentacle
         if self._closed:
             tcmd = Command.stop().tentacle
-        reach_clear = self._bound() > self._r_reach + 1e-3
-        if not reach_clear and self._clear - self._moved <= self._r_reach + 1e-3:
-            self._refresh_clearance()
-            reach_clear = self._bound() > self._r_reach + 1e-3
         arm = self.tentacle.step(self._x, self._y, self._yaw, tcmd, dt,
-                                 reach_clear=reach_clear or tcmd.mode is SweepMode.STOW)
+                                 reach_clear=tcmd.mode is SweepMode.STOW or self._arm_clear())
         self.last_arm = arm
-        return self.sensors.read(self._t, self._seq, arm)
+        sample = self.sensors.read(self._t, self._seq, arm)
+        self._last_joint = sample.joint_rad
+        return sample
 
     def _bound(self) -> float:
-        return self._clear - self._moved
+        """A lower bound (m) on the body centre's distance to the nearest geometry."""
+        return self._clear - math.hypot(self._x - self._cx, self._y - self._cy)
 
     def _refresh_clearance(self) -> None:
         self._clear = self.scene.distance(self._x, self._y)
-        self._moved = 0.0
+        self._cx, self._cy = self._x, self._y
+
+    def _arm_clear(self) -> bool:
+        """True when no geometry is within the arm's length of the mount (broad phase).
+
+        The mount's clearance is measured, then bounded by the triangle inequality as the
+        mount moves; within reach it is re-measured every 8th period only (skipping the
+        broad phase is always safe: the tentacle's own test is exact)."""
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        tc = self.config.tentacle
+        mx = self._x + c * tc.mount_x_m - s * tc.mount_y_m
+        my = self._y + s * tc.mount_x_m + c * tc.mount_y_m
+        reach = tc.arm_length_m + 1e-3
+        bound = self._mclear - math.hypot(mx - self._mcx, my - self._mcy)
+        if bound > reach:
+            return True
+        self._mskip -= 1
+        if self._mskip > 0:
+            return False
+        self._mskip = 8
+        self._mclear = self.scene.distance(mx, my)
+        self._mcx, self._mcy = mx, my
+        return self._mclear > reach
 
     def _move(self, ds: float, dth: float) -> bool:
         """Apply a true motion, resolving collisions; True when the body was blocked."""
@@ -361,7 +395,6 @@ class SimRobot:
     def _commit(self, x: float, y: float, yaw: float, step: float) -> None:
         moved = math.hypot(x - self._x, y - self._y)
         self._x, self._y, self._yaw = x, y, wrap_angle(yaw)
-        self._moved += moved
         self.distance_m += moved
         if step > 0:
             self._terrain = self.course.terrain_map.at(x, y)

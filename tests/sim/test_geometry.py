@@ -143,7 +143,8 @@ def test_box_collides_matches_sampling(data):
                         < sc.cr, axis=1)
         d = np.where(inside, 0.0, d)
     cell = 2 * max(hl, hw) / 60
-    if d.min() < 1e-9:
+    interior = (np.abs(u.ravel()) < 0.98) & (np.abs(v.ravel()) < 0.98)
+    if d[interior].min() < 1e-9:  # geometry clearly inside the box, not grazing its edge
         assert got
     if d.min() > cell:
         assert not got

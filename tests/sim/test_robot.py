@@ -42,7 +42,12 @@ def test_limits_and_acceleration():
         r.read_samples()
     assert r.state().v_mps <= DEFAULT.robot.v_max_mps * 1.05
     r.send(Command(float("nan"), 1.0))
-    assert r._cmd.v_mps == 0.0 and r._cmd.omega_radps == 0.0
+    r.read_samples()
+    assert r.state().v_mps < DEFAULT.robot.v_max_mps  # decelerating toward the stop
+    r.send(Command(0.1, 0.0, TentacleCommand(SweepMode.SWEEP, float("inf"), 1.0)))
+    for _ in range(10):
+        s = r.read_samples()[0]
+    assert math.isfinite(s.joint_rad) and math.isfinite(r.state().joint_rad)
 
 
 def test_driving_into_a_wall_never_penetrates_and_counts_one_collision():
@@ -158,6 +163,7 @@ def test_sim_params_from_dict():
     assert p.sensor_hz == 100.0 and p.tentacle.creep_ratio == 0.1
     assert p.odometry.scale_error == 0.0 and p.camera.rays == 10
     assert SimParams.from_dict({}) == SimParams()
+    assert SimParams.from_dict(p.to_dict()) == p
     with pytest.raises(InputError, match=r"\[sim\].tick: unknown key"):
         SimParams.from_dict({"tick": 1})
     with pytest.raises(InputError, match=r"\[sim.odometry\].scale_error = 2.0"):
