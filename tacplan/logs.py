@@ -25,8 +25,9 @@ topic               schema                  fields
                                             amplitude_rad, rate_hz, centre_rad}
 /reference_command  tacplan.ReferenceCommand v_mps, omega_radps (reference follower on
                                             the true map, for command disagreement)
-/rays               tacplan.Rays            headings_rad[], rel_headings_rad[], d_free_m[],
-                                            j_mem[], tau[], cost[], chosen (index or -1)
+/rays               tacplan.Rays            yaw_rad, rel_headings_rad[], d_free_m[], j_mem[],
+                                            tau[], cost[] (rounded to 1e-5), chosen (index
+                                            or -1)
 /memory             foxglove.Grid           Foxglove's Grid (float32 layers ``memory`` and
                                             optionally ``occupancy``; data base64)
 /faults             tacplan.Fault           kind, detail
@@ -71,11 +72,21 @@ import numpy as np
 from tacplan import __version__
 from tacplan.atomic import atomic_open
 from tacplan.errors import InputError
-from tacplan.types import Command, Contact, Path, Pose2, RobotState, SpeedLimit, TactileSample
+from tacplan.types import (
+    Command,
+    Contact,
+    Path,
+    Pose2,
+    RobotState,
+    SpeedLimit,
+    TactileSample,
+    wrap_angle,
+)
 
 log = logging.getLogger(__name__)
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+_dumps = json.JSONEncoder(separators=(",", ":")).encode  # compact; NaN/inf as JS literals
 METADATA_NAME = "tacplan.run"
 PROFILE = ""
 
@@ -136,7 +147,7 @@ TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/reference_command": ("tacplan.ReferenceCommand", _obj("tacplan.ReferenceCommand", {
         **_T, "v_mps": _NUM, "omega_radps": _NUM})),
     "/rays": ("tacplan.Rays", _obj("tacplan.Rays", {
-        **_T, "headings_rad": _NUMS, "rel_headings_rad": _NUMS, "d_free_m": _NUMS,
+        **_T, "yaw_rad": _NUM, "rel_headings_rad": _NUMS, "d_free_m": _NUMS,
         "j_mem": _NUMS, "tau": _NUMS, "cost": _NUMS, "chosen": _INT})),
     "/memory": ("foxglove.Grid", GRID_SCHEMA),
     "/faults": ("tacplan.Fault", _obj("tacplan.Fault", {**_T, "kind": _STR, "detail": _STR})),
@@ -321,7 +332,7 @@ class McapRecorder:
         """Log ``payload`` as JSON on ``topic`` at ``t_s``; raises RuntimeError once closed."""
         if self._closed:
             raise RuntimeError(f"{self.path}: record() after close()")
-        self._channel(topic).log(payload, log_time=time_ns(t_s))
+        self._channel(topic).log(_dumps(payload).encode(), log_time=time_ns(t_s))
         self.messages += 1
         if self._flush_period_s and t_s - self._last_flush_s >= self._flush_period_s:
             if self._last_flush_s != -math.inf:
@@ -412,17 +423,27 @@ def encode_command(t_s: float, c: Command) -> dict[str, Any]:
                          "rate_hz": tc.rate_hz, "centre_rad": tc.centre_rad}}
 
 
-def _floats(a: Any) -> list[float]:
-    return np.asarray(a, dtype=np.float64).ravel().tolist()
+RAY_DECIMALS = 5
 
 
-def encode_rays(t_s: float, ray_eval: Any, cost: Any, chosen: int | None) -> dict[str, Any]:
-    """``/rays`` payload from a :class:`tacplan.maps.world.RayEval`, the per-ray cost and
-    the chosen ray index (None → -1)."""
-    return {"t_s": t_s, "headings_rad": _floats(ray_eval.headings_rad),
-            "rel_headings_rad": _floats(ray_eval.rel_headings_rad),
-            "d_free_m": _floats(ray_eval.d_free_m), "j_mem": _floats(ray_eval.j_mem),
-            "tau": _floats(ray_eval.terrain.tau), "cost": _floats(cost),
+def _rounded(a: Any) -> list[float]:
+    return np.round(np.asarray(a, dtype=np.float64).ravel(), RAY_DECIMALS).tolist()
+
+
+def encode_rays(t_s: float, ray_eval: Any, cost: Any, chosen: int | None,
+                yaw_rad: float | None = None) -> dict[str, Any]:
+    """``/rays`` payload from a :class:`tacplan.maps.world.RayEval`, the per-ray cost, the
+    chosen ray index (None → -1) and the body yaw the rays were cast from (default
+    ``wrap(headings_rad[0] − rel_headings_rad[0])``; world heading = ``yaw_rad +
+    rel_headings_rad``). Arrays are rounded to ``RAY_DECIMALS`` (1e-5 m, rad, cost
+    units): JSON float text is the recorder's main cost, and rounding halves it."""
+    if yaw_rad is None:
+        h, r = np.ravel(ray_eval.headings_rad), np.ravel(ray_eval.rel_headings_rad)
+        yaw_rad = wrap_angle(float(h[0] - r[0])) if len(h) and len(r) else 0.0
+    return {"t_s": t_s, "yaw_rad": yaw_rad,
+            "rel_headings_rad": _rounded(ray_eval.rel_headings_rad),
+            "d_free_m": _rounded(ray_eval.d_free_m), "j_mem": _rounded(ray_eval.j_mem),
+            "tau": _rounded(ray_eval.terrain.tau), "cost": _rounded(cost),
             "chosen": -1 if chosen is None else int(chosen)}
 
 
@@ -547,13 +568,16 @@ class RunRecorder:
         self.recorder.record("/reference_command", t_s,
                              {"t_s": t_s, "v_mps": v_mps, "omega_radps": omega_radps})
 
-    def rays(self, t_s: float, ray_eval: Any, cost: Any, chosen: int | None) -> None:
-        """Record ``/rays`` on every ``rays_every_n``-th call (the first call included)."""
+    def rays(self, t_s: float, ray_eval: Any, cost: Any, chosen: int | None,
+             yaw_rad: float | None = None) -> None:
+        """Record ``/rays`` on every ``rays_every_n``-th call (the first call included);
+        ``yaw_rad`` is the body yaw the rays were cast from."""
         n = self.options.rays_every_n
         k = self._ray_calls
         self._ray_calls += 1
         if n > 0 and k % n == 0:
-            self.recorder.record("/rays", t_s, encode_rays(t_s, ray_eval, cost, chosen))
+            self.recorder.record("/rays", t_s,
+                                 encode_rays(t_s, ray_eval, cost, chosen, yaw_rad))
 
     def memory(self, t_s: float, geometry: Any, memory: np.ndarray,
                occupancy: np.ndarray | None = None, force: bool = False) -> bool:

@@ -29,6 +29,7 @@ from tacplan.logs import (
     RunRecorder,
     decode_grid,
     encode_grid,
+    encode_rays,
     log_info,
     read_log,
     recover,
@@ -159,7 +160,20 @@ def test_typed_accessors(tmp_path):
         d.column("/command", "nope")
     assert d.messages["/command"][1]["tentacle"]["mode"] == "hold"
     assert d.messages["/rays"][0]["chosen"] == -1
+    r = d.messages["/rays"][1]
+    assert set(r) == {"t_s", "yaw_rad", "rel_headings_rad", "d_free_m", "j_mem", "tau",
+                      "cost", "chosen"}
+    assert all(round(v, 5) == v for v in r["d_free_m"] + r["cost"])  # rounded to 1e-5
     assert abs(d.duration_s() - 39 / 83.0) < 1e-9
+
+
+def test_encode_rays_yaw():
+    h = np.array([0.5, 1.0, 1.5])
+    rays = _Rays(h + 3.0, h, np.array([0.123456789, 1, 2]), np.zeros(3), _Terrain(np.zeros(3)))
+    p = encode_rays(1.0, rays, np.array([1e-7, 2.0, 3.0]), 2)
+    assert p["yaw_rad"] == pytest.approx(3.0) and p["d_free_m"][0] == 0.12346
+    assert p["cost"][0] == 0.0 and p["chosen"] == 2
+    assert encode_rays(1.0, rays, np.zeros(3), None, yaw_rad=0.25)["yaw_rad"] == 0.25
 
 
 def test_grid_is_foxglove_grid(tmp_path):
