@@ -74,6 +74,14 @@ class CBVPolicy:
         self._lambda_g = config.policy.lambda_g
         self._footprint_pose: Pose2 | None = None
         self.frames_seen = 0
+        self._slot = np.zeros(self.geometry.size, dtype=np.int64)  # dedup scratch
+
+    def _distinct(self, cells: np.ndarray) -> np.ndarray:
+        """The distinct cells of ``cells`` (one per value, order kept), without a sort: each
+        cell's scratch slot remembers the last position that wrote it."""
+        pos = np.arange(cells.size)
+        self._slot[cells] = pos
+        return cells[self._slot[cells] == pos]
 
     # -- the camera grid ----------------------------------------------------------------
     def integrate(self, pose: Pose2, frame: CameraDetections) -> None:
@@ -96,7 +104,7 @@ class CBVPolicy:
             xs = ox + ct[:, None] * s[None, :]
             ys = oy + st[:, None] * s[None, :]
             cells, _ = self.geometry.cells_of_points(xs[along], ys[along])
-            self.occupancy.add(cells, c.l_free)
+            self.occupancy.add(self._distinct(cells), c.l_free, unique=True)
         hits, _ = self.geometry.cells_of_points(ox + ct * r, oy + st * r)
         self.occupancy.add(hits, c.l_hit)
 

@@ -124,15 +124,25 @@ def active_cells(logodds: np.ndarray, l_occupied: float, geom: GridGeometry, pos
 def primary_histogram(dx: np.ndarray, dy: np.ndarray, logodds: np.ndarray,
                       p: VfhParams) -> np.ndarray:
     """The primary polar histogram ``H`` (n_sectors,) of active cells (module docstring 2)."""
+    n = p.n_sectors
     if dx.size == 0:
-        return np.zeros(p.n_sectors)
+        return np.zeros(n)
     d = np.hypot(dx, dy)
     beta = np.arctan2(dy, dx)
     c = np.maximum(np.tanh(0.5 * logodds), 0.0)
     m = c * c * (p.a - p.b * d * d)
     gamma = np.arcsin(np.minimum(p.enlarge_m / d, 1.0))
-    diff = np.abs((p.centres_rad[None, :] - beta[:, None] + math.pi) % _TWO_PI - math.pi)
-    return m @ (diff <= gamma[:, None])
+    # Sector k's centre −π + kα lies in [β − γ, β + γ] exactly for k in [k_lo, k_hi] below
+    # (unwrapped: −n/4 ≤ k_lo, k_hi < 5n/4 since |β| ≤ π, γ ≤ π/2; 2γ ≤ π, so no interval
+    # covers a sector twice). A difference array over 3n slots, offset n, summed over the
+    # three laps, adds m to each covered sector without a cells × sectors matrix.
+    base = beta + math.pi
+    k_lo = np.ceil((base - gamma) / p.sector_rad).astype(np.int64) + n
+    k_hi = np.floor((base + gamma) / p.sector_rad).astype(np.int64) + n
+    ext = np.bincount(k_lo, weights=m, minlength=3 * n + 1) - np.bincount(
+        k_hi + 1, weights=m, minlength=3 * n + 1)
+    laps = np.cumsum(ext[:3 * n]).reshape(3, n)
+    return laps.sum(axis=0)
 
 
 def binary_histogram(h: np.ndarray, previous: np.ndarray, low: float, high: float
