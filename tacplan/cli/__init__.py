@@ -17,7 +17,12 @@ import sys
 from tacplan import __version__
 from tacplan.errors import TacplanError
 
-COMMAND_MODULES = ["tacplan.cli.config_cmd", "tacplan.cli.map_cmd", "tacplan.cli.plan_cmd"]
+COMMAND_MODULES = [
+    "tacplan.cli.config_cmd",
+    "tacplan.cli.map_cmd",
+    "tacplan.cli.plan_cmd",
+    "tacplan.cli.logs_cmd",
+]
 
 
 class Parser(argparse.ArgumentParser):
