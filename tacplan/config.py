@@ -197,6 +197,28 @@ class CbvConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MpcConfig:
+    """The MPC speed gate (tacplan.local.mpc_gate): arc-length QP in b = v², REFERENCE.md.
+
+    Speed and acceleration limits come from ``[robot]``; node spacing is ``v_max·dt_s``.
+    """
+
+    horizon_steps: int = _f(lambda v: None if 3 <= v <= 200 else "must be in [3, 200]")
+    dt_s: float = _f(_positive)
+    decel_mps2: float = _f(_positive)
+    jerk_max_mps3: float = _f(_positive)
+    risk_slack_weight: float = _f(_positive)
+    tie_slack_weight: float = _f(_positive)
+    solver: str = _f(_choice("daqp", "qpoases"))
+
+    def cross_checks(self) -> list[tuple[str, str]]:
+        if self.tie_slack_weight <= self.risk_slack_weight:
+            return [("tie_slack_weight", f"tie_slack_weight ({self.tie_slack_weight:g}) must "
+                     f"exceed risk_slack_weight ({self.risk_slack_weight:g})")]
+        return []
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """The whole resolved configuration."""
 
@@ -210,6 +232,7 @@ class Config:
     policy: PolicyConfig
     tvfh: TvfhConfig
     cbv: CbvConfig
+    mpc: MpcConfig
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (loadable by :func:`load_config`)."""
