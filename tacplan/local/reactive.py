@@ -60,6 +60,8 @@ class CommandShaper:
       stop_distance``: ``d_ahead`` is the smallest free distance over the rays between the
       body heading and θ* (± half a ray spacing) — the sector the body sweeps while it turns
       toward θ* — so the body never drives into less free distance than it can stop in.
+      Keep ``stop_distance < [rays].optimism_m``: unknown ground alone then slows the body
+      but never stops it (a stopped body cannot re-mark its footprint and would deadlock).
       Distances are from the body centre; non-finite free distances count as 0.
 
     The result lies in ``[0, v_max] × [−ω_max, ω_max]``.

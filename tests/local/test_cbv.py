@@ -114,7 +114,7 @@ def test_light_and_dark():
     fp = DEFAULT.robot.length_m / 2 + DEFAULT.rays.optimism_m
     assert pol_dark.d_free(pose)[i0] == pytest.approx(fp, abs=0.05)
     assert d_lit.costs[i0] == pytest.approx(1 / pol_lit.d_free(pose)[i0])
-    assert d_dark.command.v_mps < d_lit.command.v_mps
+    assert d_dark.d_ahead_m < d_lit.d_ahead_m
 
 
 def test_cbv_never_reads_touch():

@@ -279,3 +279,15 @@ def test_property_random_ray_evals(name, seed, kind, x, y, yaw, v, ref, contact,
     assert np.all(np.isfinite(dec.costs))
     if kind in ("blocked", "zero"):
         assert c.v_mps == 0.0
+
+
+def test_unknown_ground_alone_never_stops_the_body():
+    # a cell of unknown ground right ahead gives d_free = optimism (nothing confirmed); with
+    # stop_distance ≥ optimism a stopped robot could never re-mark its footprint (deadlock)
+    assert P.stop_distance_m < DEFAULT.rays.optimism_m
+    s = CommandShaper.from_config(DEFAULT)
+    assert s.command(0.0, DEFAULT.rays.optimism_m, False).v_mps > 0
+    world = WorldModel(DEFAULT, GEOM)  # all unknown
+    d = make_policy("m1", DEFAULT, world).decide(PolicyInput(0.0, Pose2(0.01, 0.01, 0.0),
+                                                             theta_ref_rad=0.0))
+    assert d.command.v_mps > 0
