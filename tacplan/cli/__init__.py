@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "tacplan.cli.map_cmd",
     "tacplan.cli.plan_cmd",
     "tacplan.cli.logs_cmd",
+    "tacplan.cli.run_cmd",
 ]
 
 

@@ -1,0 +1,128 @@
+"""``tacplan run`` (one trial on the simulator) and ``tacplan courses``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tacplan.atomic import write_text
+from tacplan.config import load_config
+from tacplan.experiments.trial import LIGHTING, TrialSpecIn, run_trial
+from tacplan.local.protocol import POLICIES
+from tacplan.sim.course import list_courses, load_course
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``run`` and ``courses``."""
+    r = sub.add_parser("run", help="run one trial on the simulator")
+    r.add_argument("--course", default="figure8", metavar="NAME|FILE",
+                   help="a shipped course (see `tacplan courses`) or a course TOML file")
+    r.add_argument("--lighting", default="indoor", choices=LIGHTING)
+    r.add_argument("--policy", default="m3", choices=sorted(POLICIES))
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--laps", type=int, default=1, help="repetitions to complete")
+    r.add_argument("--out", default="out/run", metavar="DIR",
+                   help="folder for the MCAP log, the PNG and the summary (default out/run)")
+    r.add_argument("--config", metavar="FILE", help="TOML config overriding the defaults")
+    r.add_argument("--json", action="store_true",
+                   help="print exactly one JSON object (the summary) on stdout")
+    r.add_argument("--png", action="store_true",
+                   help="draw the true trajectory over the course and the final memory")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    r.set_defaults(func=_run)
+    c = sub.add_parser("courses", help="list the shipped courses")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_courses)
+
+
+def _progress_bar(enabled: bool):
+    if not enabled:
+        return None
+
+    def show(t_s: float, limit_s: float) -> None:
+        frac = min(t_s / limit_s, 1.0) if limit_s > 0 else 1.0
+        n = int(frac * 30)
+        sys.stderr.write(f"\r  [{'#' * n}{'.' * (30 - n)}] sim {t_s:6.1f} s / {limit_s:.0f} s")
+        sys.stderr.flush()
+
+    return show
+
+
+def _run(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    out = Path(args.out)
+    name = Path(args.course).stem if args.course.endswith(".toml") else args.course
+    stem = f"{name}-{args.policy}-{args.lighting}-s{args.seed}"
+    spec = TrialSpecIn(course=args.course, policy=args.policy, lighting=args.lighting,
+                       seed=args.seed, laps=args.laps, log_path=out / f"{stem}.mcap")
+    spec.check()
+    load_course(args.course)  # a bad course fails before any output is created
+    out.mkdir(parents=True, exist_ok=True)
+    bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
+    res = run_trial(spec, cfg, progress=bar)
+    if bar is not None:
+        sys.stderr.write("\n")
+    summary = res.metrics.to_json_dict()
+    summary["log"] = str(res.log_path)
+    summary["end"] = res.end
+    png = None
+    if args.png:
+        from tacplan.plot import draw_trial
+
+        png = out / f"{stem}.png"
+        draw_trial(res, png)
+        summary["png"] = str(png)
+    meta = {"course": res.course.name, "policy": args.policy, "lighting": args.lighting,
+            "lux": res.lux, "seed": args.seed, "laps": args.laps,
+            "config_digest": cfg.digest(), "wall_time_s": res.wall_time_s}
+    write_text(out / f"{stem}.json", json.dumps({"summary": summary, "run": meta}, indent=2))
+    write_text(out / f"{stem}.config.toml", cfg.to_toml())
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    m = res.metrics
+    lat = m.latency
+    rows = [
+        ("course / policy / lighting", f"{res.course.name} / {args.policy} / {args.lighting}"
+                                       f" ({res.lux:.1f} lx), seed {args.seed}"),
+        ("result", f"{'SUCCESS' if m.success else 'FAIL'} ({res.end}), "
+                   f"{m.repetitions} of {args.laps} repetitions"),
+        ("time / distance", f"{m.time_s:.1f} s, {m.distance_m:.2f} m travelled, "
+                            f"{m.progress_m:.2f} m of centre line"),
+        ("rate of advance", f"{m.rate_of_advance_mps:.3f} m/s"),
+        ("policy latency", "n/a" if lat is None else
+         f"p50 {lat.p50_ms:.3f} ms, p95 {lat.p95_ms:.3f} ms, p99 {lat.p99_ms:.3f} ms"),
+        ("contacts per metre", f"{m.contacts_per_m:.2f} ({m.contact_onsets} onsets)"),
+        ("heading reversals", f"{m.heading_reversals}"),
+        ("command disagreement", "n/a" if m.command_disagreement is None else
+         f"{m.command_disagreement:.3f}"),
+        ("body collisions / faults", f"{m.body_collisions} / {dict(m.faults) or 'none'}"),
+        ("simulated", f"{res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s "
+                      f"({res.sim_time_s / max(res.wall_time_s, 1e-9):.0f}x real time)"),
+        ("log", str(res.log_path)),
+    ]
+    if png is not None:
+        rows.append(("figure", str(png)))
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0
+
+
+def _courses(args: argparse.Namespace) -> int:
+    rows = []
+    for name in list_courses():
+        c = load_course(name)
+        rows.append({"name": name, "description": c.description, "lane_m": c.lane_m,
+                     "centre_line_m": round(c.route.length_m, 3),
+                     "time_limit_s": c.time_limit_s})
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    w = max(len(r["name"]) for r in rows)
+    for r in rows:
+        print(f"{r['name']:<{w}}  lane {r['lane_m']:.1f} m, centre line "
+              f"{r['centre_line_m']:.1f} m, limit {r['time_limit_s']:.0f} s  {r['description']}")
+    return 0

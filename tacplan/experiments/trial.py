@@ -1,0 +1,220 @@
+"""One trial on the simulator: a policy drives the simulated Eleven around a course.
+
+The loop, per 83 Hz sensor period: the simulator advances one period and yields its tactile
+sample → the stack ticks on the odometry state (world update, rays, route reference,
+policy) → the command goes to the simulator. Around it, not timed as policy latency: the
+route tracker on the true pose (progress, repetitions, leaving the course), the reference
+follower on the true pose and true map (for command disagreement), the recorder.
+
+A trial ends when the required repetitions are done (``finish``), at the time limit
+(``laps × course.time_limit_s``), or at the first fatal fault: ``body_collision`` (the body
+touched the course), ``left_course``, or ``stuck`` (moved less than ``stuck_distance_m``
+over ``stuck_window_s``). Everything random comes from ``np.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from tacplan.config import Config
+from tacplan.errors import InputError
+from tacplan.experiments.metrics import TrialMetrics, TrialSpec, metrics_from_log
+from tacplan.local.guidance import PathGuide
+from tacplan.local.protocol import POLICIES, CameraDetections, make_policy
+from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
+from tacplan.maps.build import contact_map_from_world
+from tacplan.maps.contact_map import ContactMap
+from tacplan.maps.world import WorldModel
+from tacplan.sim.camera import Lighting
+from tacplan.sim.course import Course, load_course
+from tacplan.sim.robot import SimParams, SimRobot
+from tacplan.sim.route import PurePursuit, RouteTracker
+from tacplan.stack import Stack
+
+log = logging.getLogger(__name__)
+
+LIGHTING = tuple(x.value for x in Lighting)
+
+
+@dataclass(frozen=True, slots=True)
+class TrialSpecIn:
+    """What to run: course (shipped name or file), policy, lighting tier, seed, repetitions,
+    and the log file (None: keep the log in memory only)."""
+
+    course: str = "figure8"
+    policy: str = "m3"
+    lighting: str = "indoor"
+    seed: int = 0
+    laps: int = 1
+    log_path: Path | None = None
+    stuck_window_s: float = 10.0
+    stuck_distance_m: float = 0.05
+    record: RecordOptions = field(default_factory=RecordOptions)
+
+    def check(self) -> None:
+        """Raise InputError naming the field when a value is unusable."""
+        if self.policy not in POLICIES:
+            raise InputError(f"--policy {self.policy!r}: must be one of {', '.join(POLICIES)}")
+        if self.lighting not in LIGHTING:
+            raise InputError(f"--lighting {self.lighting!r}: must be one of "
+                             f"{', '.join(LIGHTING)}")
+        if self.laps < 1:
+            raise InputError(f"--laps {self.laps}: must be >= 1")
+        if self.seed < 0:
+            raise InputError(f"--seed {self.seed}: must be >= 0")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TrialResult:
+    """A finished trial: its metrics, how it ended, the trajectories (true and odometry,
+    (T, 3) arrays of t, x, y), the final map, and the log file (if one was written)."""
+
+    spec: TrialSpecIn
+    metrics: TrialMetrics
+    end: str
+    course: Course
+    true_xy: np.ndarray
+    odom_xy: np.ndarray
+    final_map: ContactMap
+    log_path: Path | None
+    lux: float
+    sim_time_s: float
+    wall_time_s: float
+
+
+def trial_spec(course: Course, config: Config, laps: int) -> TrialSpec:
+    """The scoring parameters of a trial on ``course``."""
+    return TrialSpec(time_limit_s=course.time_limit_s * laps,
+                     centre_line_length_m=course.route.length_m,
+                     v_max_mps=config.robot.v_max_mps,
+                     omega_max_radps=config.robot.omega_max_radps)
+
+
+def run_trial(spec: TrialSpecIn, config: Config,
+              progress: Callable[[float, float], None] | None = None) -> TrialResult:
+    """Run one trial; ``progress(sim_time_s, time_limit_s)`` is called about once per
+    simulated second. Raises InputError for a bad spec or course."""
+    spec.check()
+    course = load_course(spec.course)
+    rng = np.random.default_rng(spec.seed)
+    sim_params = SimParams.from_dict(None)
+    robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
+    margin = config.rays.horizon_m + 0.5  # rays from anywhere on the course stay on the grid
+    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+    policy = make_policy(spec.policy, config, world)
+    start = robot.state()
+    route = course.route
+    guide = PathGuide(route.centre_line, route.closed, start.odom.x_m, start.odom.y_m)
+    stack = Stack(config, world, policy, guide)
+    tracker = RouteTracker(course, start.true_pose.x_m, start.true_pose.y_m)
+    reference = PurePursuit(course, start.true_pose, v_mps=config.robot.v_max_mps * 0.85,
+                            omega_max_radps=config.robot.omega_max_radps)
+    meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
+                          lighting=spec.lighting, lux=f"{robot.lux:.3f}", laps=str(spec.laps))
+    sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
+        MemoryRecorder(meta)
+    rec = RunRecorder(sink, spec.record)
+    limit_s = course.time_limit_s * spec.laps
+    cam_x = sim_params.camera.mount_x_m
+    wants_camera = spec.policy == "cbv"
+    history: deque[tuple[float, float, float]] = deque()
+    true_xy: list[tuple[float, float, float]] = []
+    odom_xy: list[tuple[float, float, float]] = []
+    end = "time_limit"
+    wall0 = time.perf_counter()
+    next_progress = 0.0
+    body_was = False
+    reps_seen = 0
+    try:
+        rec.event(0.0, "start", f"{course.name} {spec.policy} {spec.lighting} seed "
+                                f"{spec.seed}")
+        while True:
+            samples = robot.read_samples()
+            state = robot.state()
+            t = state.t_s
+            camera = (CameraDetections.from_frame(robot.camera(), cam_x),) if wants_camera \
+                else ()
+            res = stack.tick(state, samples, camera)
+            robot.send(res.command)
+            # -- bookkeeping outside the timed tick --------------------------------------
+            tp = state.true_pose
+            ref = reference.command(tp)
+            status = tracker.update(tp.x_m, tp.y_m)
+            rec.tactile(samples)
+            if res.update is not None:
+                rec.contacts(res.update.contacts)
+            rec.state(state)
+            rec.command(t, res.command)
+            rec.reference_command(t, ref.v_mps, ref.omega_radps)
+            if res.rays is not None and res.decision is not None:
+                rec.rays(t, res.rays, res.decision.costs, res.decision.index,
+                         state.odom.yaw_rad)
+            if res.limit is not None:
+                rec.speed_limit(t, res.limit)
+            if rec.memory_due(t):
+                rec.memory(t, world.geometry, world.memory.values(),
+                           world.occupancy.probability())
+            rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
+            rec.route(t, status.progress_m, status.repetitions, status.lateral_error_m,
+                      status.left_course)
+            if res.fault is not None:
+                rec.fault(t, "exception", res.fault)
+            true_xy.append((t, tp.x_m, tp.y_m))
+            odom_xy.append((t, state.odom.x_m, state.odom.y_m))
+            if status.repetitions > reps_seen:
+                reps_seen = status.repetitions
+                rec.event(t, "repetition", str(reps_seen))
+            if status.repetitions >= spec.laps or status.finished:
+                rec.event(t, "finish", f"{status.repetitions} repetitions")
+                end = "finish"
+                break
+            if state.body_contact and not body_was:
+                rec.fault(t, "body_collision", f"at ({tp.x_m:.3f}, {tp.y_m:.3f})")
+                end = "body_collision"
+                break
+            body_was = state.body_contact
+            if status.left_course:
+                rec.fault(t, "left_course", f"lateral error {status.lateral_error_m:.2f} m")
+                end = "left_course"
+                break
+            # stuck: moved less than stuck_distance_m over the last stuck_window_s
+            history.append((t, tp.x_m, tp.y_m))
+            while len(history) >= 2 and history[1][0] <= t - spec.stuck_window_s:
+                history.popleft()
+            t_old, x_old, y_old = history[0]
+            if (t - t_old >= spec.stuck_window_s and
+                    math.hypot(tp.x_m - x_old, tp.y_m - y_old) < spec.stuck_distance_m):
+                rec.fault(t, "stuck", f"moved < {spec.stuck_distance_m} m in "
+                                      f"{spec.stuck_window_s} s")
+                end = "stuck"
+                break
+            if t >= limit_s:
+                rec.event(t, "timeout", f"{limit_s:.0f} s")
+                break
+            if progress is not None and t >= next_progress:
+                progress(t, limit_s)
+                next_progress = t + 1.0
+    finally:
+        robot.close()
+        rec.close()
+    wall = time.perf_counter() - wall0
+    if spec.log_path is not None:
+        from tacplan.logs import read_log
+
+        data = read_log(spec.log_path)
+    else:
+        data = sink.data()
+    metrics = metrics_from_log(data, trial_spec(course, config, spec.laps))
+    final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
+                                           "seed": spec.seed, "lighting": spec.lighting})
+    return TrialResult(spec, metrics, end, course, np.array(true_xy), np.array(odom_xy),
+                       final, spec.log_path, robot.lux, robot.sim_time_s, wall)
+
