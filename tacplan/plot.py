@@ -104,3 +104,48 @@ def draw_plan(cmap: ContactMap, result: PlanResult, out_path: str | Path,
     if title:
         fig.suptitle(title)
     save_figure(fig, out_path)
+
+
+def draw_course(ax: plt.Axes, course) -> None:
+    """Walls, obstacles and the centre line of a simulator course (``tacplan.sim.Course``)."""
+    for w in course.walls:
+        ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], "-", color="#333333", lw=2)
+    for ob in course.obstacles:
+        if ob.kind == "circle":
+            ax.add_patch(plt.Circle(ob.centre, ob.radius_m, color="#555555", alpha=0.8))
+        else:
+            ax.fill(ob.points[:, 0], ob.points[:, 1], color="#555555", alpha=0.8)
+    cl = course.route.centre_line
+    if course.route.closed:
+        cl = np.vstack([cl, cl[:1]])
+    ax.plot(cl[:, 0], cl[:, 1], "--", color="#2ca02c", lw=0.8, alpha=0.7, label="centre line")
+    ax.set_aspect("equal")
+
+
+def draw_trial(result, path: str | Path) -> None:
+    """A trial (``tacplan.experiments.trial.TrialResult``): the true trajectory (and the
+    odometry's) over the course, beside the final memory and occupancy the robot built."""
+    cmap = result.final_map
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 7))
+    draw_course(a, result.course)
+    if len(result.true_xy):
+        a.plot(result.true_xy[:, 1], result.true_xy[:, 2], "-", color="#1f77b4", lw=1.2,
+               label="true path")
+        a.plot(result.odom_xy[:, 1], result.odom_xy[:, 2], ":", color="#ff7f0e", lw=1.0,
+               label="odometry")
+        a.plot(*result.true_xy[-1, 1:], "o", color="#d62728", ms=5, label=f"end: {result.end}")
+    if len(cmap.contacts):
+        a.plot(cmap.contacts[:, 1], cmap.contacts[:, 2], "x", ms=3, color="#9467bd",
+               label="contacts (odom frame)")
+    a.legend(loc="upper right", fontsize=7)
+    m = result.metrics
+    s = result.spec
+    a.set_title(f"{s.policy} · {s.lighting} · seed {s.seed}: {'success' if m.success else 'fail'}"
+                f", {m.repetitions} rep, {m.rate_of_advance_mps:.3f} m/s", fontsize=9)
+    draw_memory(b, cmap, fig)
+    st = cmap.state()
+    x0, y0, x1, y1 = cmap.geometry.bounds
+    b.contour(np.linspace(x0, x1, st.shape[1]), np.linspace(y0, y1, st.shape[0]),
+              (st == 1).astype(float), levels=[0.5], colors="#1f77b4", linewidths=0.6)
+    b.set_title("final memory (colour) and occupied cells (blue outline)", fontsize=9)
+    save_figure(fig, path)
