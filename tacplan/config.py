@@ -219,6 +219,28 @@ class MpcConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class LayeredConfig:
+    """The layered stack (tacplan.stack): the global planner above the local policy."""
+
+    planner: str = _f(_choice("dstar", "astar", "rrtstar"))
+    replan_period_s: float = _f(_positive)
+    goal_ahead_m: float = _f(_positive)
+    goal_reach_m: float = _f(_positive)
+    near_path_m: float = _f(_non_negative)
+    switch_margin: float = _f(lambda v: None if 0 <= v < 1 else "must be in [0, 1)")
+    inflation_m: float = _f(_non_negative)
+    memory_weight: float = _f(_non_negative)
+    memory_ref: float = _f(_positive)
+    unknown: str = _f(_choice("optimistic", "pessimistic"))
+    path_lookahead_m: float = _f(_positive)
+    expansions_per_tick: int = _f(lambda v: None if v >= 1 else "must be >= 1")
+    rrt_budget_s: float = _f(_positive)
+    risk_memory_half: float = _f(_positive)
+    reflex_s: float = _f(_non_negative)
+    reflex_v_mps: float = _f(_non_negative)
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """The whole resolved configuration."""
 
@@ -233,6 +255,7 @@ class Config:
     tvfh: TvfhConfig
     cbv: CbvConfig
     mpc: MpcConfig
+    layered: LayeredConfig
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (loadable by :func:`load_config`)."""

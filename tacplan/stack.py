@@ -1,10 +1,20 @@
 """The one composition root: a tick of the tactile stack.
 
 One :meth:`Stack.tick` = update the world model from the new tactile samples at the
-odometry pose → evaluate the candidate rays → the route reference from the path guide →
-the local policy's decision → the speed limits (the policy's own, the gate's when one is
-given, the robot's) with the most conservative winning → a finite command. Any exception
-from a layer becomes a zero-velocity command and a recorded fault; nothing escapes the tick.
+odometry pose → evaluate the candidate rays → (layered) adopt a finished global plan, and
+request a replan when the map changed on or near the path or the path is older than its
+period → the route reference θ_ref from the path guide (the global path, else the course
+route) → the local policy's decision → the speed gate's cap along the path → the most
+conservative limit wins → a finite command. An unexpected body contact triggers a reflex
+(back off, then resume). Any exception from a layer becomes a zero-velocity command and a
+recorded fault; nothing escapes the tick.
+
+Global planning never runs on the tick: requests go to a :class:`PlanWorker`. In the
+simulator it is deterministic — the plan is computed between ticks and handed over after
+``1 + expansions // expansions_per_tick`` ticks, the latency a planner thread of that
+speed would have — and on a robot it is a worker thread. Until a new plan is adopted the
+previous path stays in use; a still-valid path is replaced only by one cheaper by
+``switch_margin`` (no flip-flopping between equal-cost paths).
 
 Latency is measured inside the tick with ``perf_counter_ns`` (recording is outside it).
 """
@@ -14,15 +24,74 @@ from __future__ import annotations
 import logging
 import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numpy as np
+
 from tacplan.config import Config
+from tacplan.errors import InputError
 from tacplan.local.guidance import Guidance, PathGuide
-from tacplan.local.protocol import CameraDetections, Decision, LocalPolicy, PolicyInput
+from tacplan.local.mpc_gate import GateInputs, GateResult, SpeedGate, make_gate
+from tacplan.local.protocol import (
+    POLICIES,
+    CameraDetections,
+    Decision,
+    LocalPolicy,
+    PolicyInput,
+    make_policy,
+)
+from tacplan.maps.polyline import Polyline
 from tacplan.maps.world import RayEval, UpdateReport, WorldModel
-from tacplan.types import Command, RobotState, SpeedLimit, TactileSample
+from tacplan.planners.costs import CostField, CostParams
+from tacplan.planners.protocol import GlobalPlanner, make_planner
+from tacplan.types import (
+    Command,
+    Path,
+    PlanResult,
+    PlanStatus,
+    RobotState,
+    SpeedLimit,
+    TactileSample,
+)
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class Algorithm:
+    """A named composition for ``tacplan run --policy``: the local policy, the global
+    planner (None: the course route guides the policy directly) and the default gate."""
+
+    local: str
+    planner: str | None
+    gate: str
+
+
+#: Every algorithm users can name: the paper's reactive policies and baselines standalone,
+#: T-D* Lite (D* Lite + a path follower), and the layered stacks (planner + M3 + MPC gate).
+ALGORITHMS: dict[str, Algorithm] = {
+    **{name: Algorithm(name, None, "none") for name in ("m1", "m2", "m3", "tvfh", "cbv")},
+    "tdstar": Algorithm("follower", "dstar", "none"),
+    "layered-dstar": Algorithm("m3", "dstar", "mpc"),
+    "layered-rrtstar": Algorithm("m3", "rrtstar", "mpc"),
+}
+
+
+def algorithm(name: str, gate: str | None = None) -> Algorithm:
+    """The composition called ``name``, with the gate overridden when ``gate`` is given.
+
+    Raises InputError naming an unknown algorithm or gate."""
+    try:
+        alg = ALGORITHMS[name]
+    except KeyError:
+        raise InputError(f"--policy {name!r}: must be one of {', '.join(ALGORITHMS)}") from None
+    if gate is not None:
+        if gate not in ("mpc", "none"):
+            raise InputError(f"--gate {gate!r}: must be mpc or none")
+        alg = Algorithm(alg.local, alg.planner, gate)
+    assert alg.local in POLICIES
+    return alg
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -38,6 +107,10 @@ class TickResult:
     limit: SpeedLimit | None
     fault: str | None
     duration_ns: int
+    gate: GateResult | None = None
+    new_path: Path | None = None
+    replan: PlanResult | None = None
+    reflex: bool = False
 
 
 def clamp_command(cmd: Command, v_max_mps: float, omega_max_radps: float) -> Command:
@@ -51,38 +124,317 @@ def clamp_command(cmd: Command, v_max_mps: float, omega_max_radps: float) -> Com
     return Command(v, w, cmd.tentacle)
 
 
+class PlanWorker:
+    """Runs global plans off the tick (see the module docstring).
+
+    ``mode="deferred"``: :meth:`submit` computes at once (between ticks) and the result is
+    released by :meth:`poll` ``1 + expansions // expansions_per_tick`` ticks later —
+    deterministic, for the simulator. ``mode="thread"``: a worker thread; :meth:`poll`
+    returns the result once it is done.
+    """
+
+    def __init__(self, mode: str, expansions_per_tick: int) -> None:
+        if mode not in ("deferred", "thread"):
+            raise InputError(f"plan worker mode {mode!r}: must be deferred or thread")
+        self.mode = mode
+        self.expansions_per_tick = expansions_per_tick
+        self._pending: tuple[int, PlanResult, object] | None = None
+        self._future: Future | None = None
+        self._tag: object = None
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="planner") \
+            if mode == "thread" else None
+        self.last_compute_s = 0.0
+
+    @property
+    def busy(self) -> bool:
+        """A plan is being computed or waiting to be handed over."""
+        return self._pending is not None or self._future is not None
+
+    def submit(self, tick: int, fn, tag: object) -> None:
+        """Start ``fn() -> PlanResult``; ``tag`` comes back with the result."""
+        if self._pool is not None:
+            self._tag = tag
+            self._future = self._pool.submit(fn)
+            return
+        t0 = time.perf_counter()
+        res = fn()
+        self.last_compute_s = time.perf_counter() - t0
+        self._pending = (tick + 1 + res.expansions // self.expansions_per_tick, res, tag)
+
+    def poll(self, tick: int) -> tuple[PlanResult, object] | None:
+        """A finished plan (and its tag) if one is ready at ``tick``."""
+        if self._future is not None:
+            if not self._future.done():
+                return None
+            fut, self._future = self._future, None
+            return fut.result(), self._tag
+        if self._pending is not None and tick >= self._pending[0]:
+            _, res, tag = self._pending
+            self._pending = None
+            return res, tag
+        return None
+
+    def close(self) -> None:
+        """Stop the worker thread (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class GlobalLayer:
+    """The global planner over the world model's cost field, goal ahead on the route."""
+
+    def __init__(self, config: Config, world: WorldModel, planner: str,
+                 route: Polyline, worker: PlanWorker) -> None:
+        lc = config.layered
+        self.config = config
+        self.world = world
+        self.route = route
+        self.worker = worker
+        self.params = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
+                                 inflation_m=lc.inflation_m, unknown_policy=lc.unknown)
+        self.field = self._full_field()
+        options = {"budget_s": lc.rrt_budget_s, "seed": 1} if planner == "rrtstar" else {}
+        self.planner: GlobalPlanner = make_planner(planner, self.field, **options)
+        self.path: Path | None = None
+        self.path_cost = math.inf
+        self.path_t_s = -math.inf
+        self.goal: tuple[float, float] | None = None
+        self.path_goal: tuple[float, float] | None = None
+        self._checkpoint = 0
+        self._changed: list[np.ndarray] = []
+        self._version = world.version
+        self._dirty = True
+
+    def _full_field(self) -> CostField:
+        w = self.world
+        return CostField(w.geometry, w.occupancy.state(), w.memory.values(), self.params,
+                         version=w.version)
+
+    def _near_path(self, cells: np.ndarray) -> bool:
+        """Whether any of the flat cells lies within ``near_path_m`` (+ inflation) of the
+        current path (any cell counts when there is no path yet)."""
+        if cells.size == 0:
+            return False
+        if self.path is None:
+            return True
+        g = self.world.geometry
+        cx, cy = g.cell_centre(cells % g.nx, cells // g.nx)
+        pts = self.path.points
+        reach = self.config.layered.near_path_m + self.params.inflation_m
+        for k in range(0, len(cx), 512):  # bounded memory for big change sets
+            d = np.hypot(cx[k:k + 512, None] - pts[None, :, 0],
+                         cy[k:k + 512, None] - pts[None, :, 1])
+            if (d.min(axis=1) <= reach).any():
+                return True
+        return False
+
+    def _goal(self, x_m: float, y_m: float, s_route_m: float) -> tuple[float, float]:
+        """The current checkpoint on the route: every ``goal_ahead_m`` of arc length, the
+        next one once the robot is within ``goal_reach_m`` of it or the route progress has
+        passed it."""
+        lc = self.config.layered
+        step = lc.goal_ahead_m
+        k = max(self._checkpoint, math.floor(s_route_m / step) + 1)
+        while math.hypot(*np.subtract(self.route.point_at(k * step), (x_m, y_m))) < \
+                lc.goal_reach_m:
+            k += 1
+        self._checkpoint = k
+        return self.route.point_at(k * step)
+
+    def due(self, t_s: float, x_m: float, y_m: float, s_route_m: float) -> bool:
+        """Whether to replan now: the checkpoint moved, the map changed the cost on or near
+        the path, or the path is older than ``replan_period_s``. Brings the cost field up to
+        date with the world model's changes (incrementally)."""
+        if self.worker.busy:
+            return False
+        w = self.world
+        if w.version != self._version:
+            cells = w.changed_since(self._version)
+            new, changed = self.field.updated(cells, w.occupancy.state(), w.memory.values(),
+                                              version=w.version)
+            self.field = new
+            self._version = w.version
+            if changed.size:
+                self._changed.append(changed)
+                if self._near_path(changed):
+                    self._dirty = True
+        goal = self._goal(x_m, y_m, s_route_m)
+        if goal != self.goal:
+            self._dirty = True
+        return self._dirty or t_s - self.path_t_s >= self.config.layered.replan_period_s
+
+    def request(self, tick: int, t_s: float, x_m: float, y_m: float) -> None:
+        """Start a plan from ``(x, y)`` to the current checkpoint on the cost field; a
+        periodic replan first rebuilds the field (the memory has decayed since)."""
+        if not self._dirty:
+            new = self._full_field()
+            self._changed.append(new.changed_cells(self.field))
+            self.field = new
+        changed = np.unique(np.concatenate(self._changed)) if self._changed else \
+            np.empty(0, dtype=np.int64)
+        self._changed = []
+        self._dirty = False
+        if self.planner.name == "dstar":
+            self.planner.update(self.field, changed)
+        else:
+            self.planner.update(self.field)
+        self.goal = self.route.point_at(self._checkpoint * self.config.layered.goal_ahead_m)
+        goal = self.goal
+        planner = self.planner
+        self.worker.submit(tick, lambda: planner.plan((x_m, y_m), goal), (t_s, goal))
+
+    def adopt(self, res: PlanResult, t_s: float, goal: tuple[float, float]) -> Path | None:
+        """Take a finished plan if it is worth switching to; returns the new path or None.
+
+        A plan to a new checkpoint is always taken; one to the same checkpoint replaces a
+        still-valid path only when cheaper by ``switch_margin``."""
+        self.path_t_s = t_s
+        if res.status is not PlanStatus.OK or res.path is None:
+            if res.status is PlanStatus.GOAL_BLOCKED:
+                self._checkpoint += 1  # a checkpoint inside an obstacle: take the next
+            return None
+        if self.path is not None and goal == self.path_goal:
+            old_ok = self.field.polyline_clear(self.path.points)
+            if old_ok:
+                old_cost = self.field.line_integral(self.path.points)
+                if not res.cost < (1.0 - self.config.layered.switch_margin) * old_cost:
+                    return None
+        self.path = res.path
+        self.path_cost = res.cost
+        self.path_goal = goal
+        return res.path
+
+
+def sample_risk(world: WorldModel, points: np.ndarray, ds_m: float, length_m: float,
+                memory_half: float) -> np.ndarray:
+    """Contact risk r(s) ∈ [0, 1] every ``ds_m`` along a polyline from its start: 1 on an
+    occupied cell, else ``M/(M + memory_half)`` from the memory; off the grid 0."""
+    line = Polyline(points)
+    n = max(2, math.ceil(length_m / ds_m) + 1)
+    s = np.arange(n) * ds_m
+    xy = np.array([line.point_at(v) for v in s])
+    g = world.geometry
+    ix, iy = g.world_to_cell(xy[:, 0], xy[:, 1])
+    ok = g.in_bounds(ix, iy)
+    flat = np.where(ok, iy * g.nx + ix, g.size)
+    mem = np.take(world.memory.padded_flat, flat) * world.memory.scale
+    risk = mem / (mem + memory_half)
+    occ = np.take(world.occupancy.padded_flat, flat) > world.occupancy.l_occupied
+    risk[occ] = 1.0
+    return risk
+
+
 class Stack:
-    """The tactile stack for one run: world model, local policy and path guide."""
+    """The tactile stack for one run: world model, local policy, path guide, and — when
+    layered — the global layer and the speed gate."""
 
     def __init__(self, config: Config, world: WorldModel, policy: LocalPolicy,
-                 guide: PathGuide | None) -> None:
+                 guide: PathGuide | None, global_layer: GlobalLayer | None = None,
+                 gate: SpeedGate | None = None) -> None:
         self.config = config
         self.world = world
         self.policy = policy
         self.guide = guide
+        self.global_layer = global_layer
+        self.gate = gate
+        self.path_guide: PathGuide | None = None
         self.faults = 0
+        self._tick = 0
+        self._reflex_until = -math.inf
+        self._last_s_m = 0.0
+        self._gate_s_m: float | None = None
+
+    @classmethod
+    def build(cls, config: Config, world: WorldModel, alg: Algorithm,
+              route_points: np.ndarray, route_closed: bool, start_xy: tuple[float, float],
+              worker_mode: str = "deferred") -> Stack:
+        """Compose the stack of algorithm ``alg`` following a route (world frame)."""
+        policy = make_policy(alg.local, config, world)
+        guide = PathGuide(route_points, route_closed, *start_xy)
+        layer = None
+        if alg.planner is not None:
+            worker = PlanWorker(worker_mode, config.layered.expansions_per_tick)
+            layer = GlobalLayer(config, world, alg.planner, Polyline(route_points,
+                                                                     route_closed), worker)
+        gate = make_gate(alg.gate, config) if alg.gate != "none" else None
+        return cls(config, world, policy, guide, layer, gate)
+
+    def close(self) -> None:
+        """Release the planner worker."""
+        if self.global_layer is not None:
+            self.global_layer.worker.close()
+
+    def plan_between_ticks(self, state: RobotState) -> PlanResult | None:
+        """The global layer's off-tick work (call after :meth:`tick`): request a replan
+        when due. Returns nothing; the result arrives in a later tick."""
+        gl = self.global_layer
+        if gl is None:
+            return None
+        try:
+            x, y = state.odom.x_m, state.odom.y_m
+            if gl.due(state.t_s, x, y, self._last_s_m):
+                gl.request(self._tick, state.t_s, x, y)
+        except Exception as exc:  # a planner failure never stops the robot by itself
+            self.faults += 1
+            log.warning("replan request at t = %.3f s failed: %s", state.t_s, exc)
+        return None
 
     def tick(self, state: RobotState, samples: list[TactileSample],
              camera: tuple[CameraDetections, ...] = ()) -> TickResult:
         """One control tick at robot state ``state`` with the samples that arrived."""
         t0 = time.perf_counter_ns()
+        self._tick += 1
         rc = self.config.robot
-        update = rays = guidance = decision = limit = None
+        update = rays = guidance = decision = limit = gate_res = None
+        new_path = replan = None
         fault = None
+        reflex = False
         try:
             pose = state.odom
             update = self.world.update(pose, samples)
             if not samples:
                 self.world.advance(state.t_s)
             rays = self.world.evaluate_rays(pose, state.t_s)
-            guidance = self.guide.update(pose) if self.guide is not None else None
+            if self.guide is not None:
+                guidance = self.guide.update(pose)
+                self._last_s_m = guidance.s_m
+            gl = self.global_layer
+            if gl is not None:
+                got = gl.worker.poll(self._tick)
+                if got is not None:
+                    replan, (_, goal) = got
+                    new_path = gl.adopt(replan, state.t_s, goal)
+                    if new_path is not None:
+                        if self.path_guide is None:
+                            self.path_guide = PathGuide(
+                                new_path.points, False, pose.x_m, pose.y_m,
+                                lookahead_m=self.config.layered.path_lookahead_m)
+                        else:
+                            self.path_guide.set_path(new_path.points, False, pose.x_m,
+                                                     pose.y_m)
+                        self._gate_s_m = None
+            ref = guidance
+            if self.path_guide is not None:
+                ref = self.path_guide.update(pose)
             decision = self.policy.decide(PolicyInput(
                 t_s=state.t_s, pose=pose, v_mps=state.v_mps,
-                theta_ref_rad=guidance.theta_ref_rad if guidance is not None else None,
+                theta_ref_rad=ref.theta_ref_rad if ref is not None else None,
                 in_contact=bool(update.contacts), rays=rays, camera=camera))
             command = clamp_command(decision.command, rc.v_max_mps, rc.omega_max_radps)
             limit = SpeedLimit(command.v_mps, decision.policy,
                                "contact" if decision.contact_slowed else "policy")
+            if self.gate is not None:
+                gate_res = self._gate(state, rays, decision, ref)
+                if gate_res.v_mps < limit.v_max_mps:
+                    limit = gate_res.limit
+                    command = Command(min(command.v_mps, gate_res.v_mps),
+                                      command.omega_radps, command.tentacle)
+            if state.body_contact:
+                self._reflex_until = state.t_s + self.config.layered.reflex_s
+            if state.t_s < self._reflex_until:
+                reflex = True
+                command = Command(-self.config.layered.reflex_v_mps, 0.0, command.tentacle)
+                limit = SpeedLimit(0.0, "reflex", "body contact")
         except Exception as exc:  # fail closed: the robot stops, the run goes on
             self.faults += 1
             fault = f"{type(exc).__name__}: {exc}"
@@ -90,4 +442,32 @@ class Stack:
             command = Command.stop()
             limit = SpeedLimit(0.0, "stack", "fault")
         return TickResult(command, update, rays, guidance, decision, limit, fault,
-                          time.perf_counter_ns() - t0)
+                          time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex)
+
+    def _gate(self, state: RobotState, rays: RayEval, decision: Decision,
+              ref: Guidance | None) -> GateResult:
+        """The gate's cap: risk sampled along the global path ahead (else along the chosen
+        ray), touch-confirmed distance along the chosen ray."""
+        gate = self.gate
+        assert gate is not None
+        pose = state.odom
+        ds = max(gate.horizon_m / 40.0, self.world.geometry.resolution_m)
+        if self.path_guide is not None and ref is not None:
+            line = self.path_guide.path
+            s0 = self.path_guide._s
+            n = max(2, math.ceil(gate.horizon_m / ds) + 1)
+            pts = np.array([(pose.x_m, pose.y_m)] +
+                           [line.point_at(s0 + k * ds) for k in range(1, n)])
+        else:
+            h = decision.heading_rad
+            pts = np.array([(pose.x_m, pose.y_m),
+                            (pose.x_m + gate.horizon_m * math.cos(h),
+                             pose.y_m + gate.horizon_m * math.sin(h))])
+        risk = sample_risk(self.world, pts, ds, gate.horizon_m,
+                           self.config.layered.risk_memory_half)
+        d_conf = float(rays.confirmed_free_m[decision.index])
+        # the footprint's own cells are confirmed free; the body front is ~half a length on
+        d_conf = max(d_conf - 0.5 * self.config.robot.length_m, 0.0)
+        return gate.limit(GateInputs(v_mps=max(state.v_mps, 0.0), a_mps2=0.0,
+                                     d_confirmed_m=d_conf, risk=risk, risk_ds_m=ds,
+                                     travelled_m=0.0))

@@ -9,8 +9,7 @@ from pathlib import Path
 
 from tacplan.atomic import write_text
 from tacplan.config import load_config
-from tacplan.experiments.trial import LIGHTING, TrialSpecIn, run_trial
-from tacplan.local.protocol import POLICIES
+from tacplan.experiments.trial import LIGHTING, POLICY_NAMES, TrialSpecIn, run_trial
 from tacplan.sim.course import list_courses, load_course
 
 
@@ -20,7 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--course", default="figure8", metavar="NAME|FILE",
                    help="a shipped course (see `tacplan courses`) or a course TOML file")
     r.add_argument("--lighting", default="indoor", choices=LIGHTING)
-    r.add_argument("--policy", default="m3", choices=sorted(POLICIES))
+    r.add_argument("--policy", default="m3", choices=POLICY_NAMES,
+                   help="a reactive policy, tdstar (D* Lite + follower) or a layered stack")
+    r.add_argument("--gate", choices=("mpc", "none"),
+                   help="the speed gate (default: mpc for the layered stacks, else none)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--laps", type=int, default=1, help="repetitions to complete")
     r.add_argument("--out", default="out/run", metavar="DIR",
@@ -56,7 +58,8 @@ def _run(args: argparse.Namespace) -> int:
     name = Path(args.course).stem if args.course.endswith(".toml") else args.course
     stem = f"{name}-{args.policy}-{args.lighting}-s{args.seed}"
     spec = TrialSpecIn(course=args.course, policy=args.policy, lighting=args.lighting,
-                       seed=args.seed, laps=args.laps, log_path=out / f"{stem}.mcap")
+                       seed=args.seed, laps=args.laps, log_path=out / f"{stem}.mcap",
+                       gate=args.gate)
     spec.check()
     load_course(args.course)  # a bad course fails before any output is created
     out.mkdir(parents=True, exist_ok=True)

@@ -27,8 +27,7 @@ import numpy as np
 from tacplan.config import Config
 from tacplan.errors import InputError
 from tacplan.experiments.metrics import TrialMetrics, TrialSpec, metrics_from_log
-from tacplan.local.guidance import PathGuide
-from tacplan.local.protocol import POLICIES, CameraDetections, make_policy
+from tacplan.local.protocol import CameraDetections
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
@@ -37,11 +36,12 @@ from tacplan.sim.camera import Lighting
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.sim.route import PurePursuit, RouteTracker
-from tacplan.stack import Stack
+from tacplan.stack import ALGORITHMS, Stack, algorithm
 
 log = logging.getLogger(__name__)
 
 LIGHTING = tuple(x.value for x in Lighting)
+POLICY_NAMES = tuple(ALGORITHMS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,14 +55,14 @@ class TrialSpecIn:
     seed: int = 0
     laps: int = 1
     log_path: Path | None = None
+    gate: str | None = None
     stuck_window_s: float = 10.0
     stuck_distance_m: float = 0.05
     record: RecordOptions = field(default_factory=RecordOptions)
 
     def check(self) -> None:
         """Raise InputError naming the field when a value is unusable."""
-        if self.policy not in POLICIES:
-            raise InputError(f"--policy {self.policy!r}: must be one of {', '.join(POLICIES)}")
+        algorithm(self.policy, self.gate)  # raises InputError naming a bad policy or gate
         if self.lighting not in LIGHTING:
             raise InputError(f"--lighting {self.lighting!r}: must be one of "
                              f"{', '.join(LIGHTING)}")
@@ -109,15 +109,16 @@ def run_trial(spec: TrialSpecIn, config: Config,
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
     margin = config.rays.horizon_m + 0.5  # rays from anywhere on the course stay on the grid
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
-    policy = make_policy(spec.policy, config, world)
     start = robot.state()
     route = course.route
-    guide = PathGuide(route.centre_line, route.closed, start.odom.x_m, start.odom.y_m)
-    stack = Stack(config, world, policy, guide)
+    alg = algorithm(spec.policy, spec.gate)
+    stack = Stack.build(config, world, alg, route.centre_line, route.closed,
+                        (start.odom.x_m, start.odom.y_m))
     tracker = RouteTracker(course, start.true_pose.x_m, start.true_pose.y_m)
     reference = PurePursuit(course, start.true_pose, v_mps=config.robot.v_max_mps * 0.85,
                             omega_max_radps=config.robot.omega_max_radps)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
+                          gate=alg.gate, planner=str(alg.planner),
                           lighting=spec.lighting, lux=f"{robot.lux:.3f}", laps=str(spec.laps))
     sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
         MemoryRecorder(meta)
@@ -144,6 +145,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
                 else ()
             res = stack.tick(state, samples, camera)
             robot.send(res.command)
+            stack.plan_between_ticks(state)
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose
             ref = reference.command(tp)
@@ -159,6 +161,11 @@ def run_trial(spec: TrialSpecIn, config: Config,
                          state.odom.yaw_rad)
             if res.limit is not None:
                 rec.speed_limit(t, res.limit)
+            if res.replan is not None:
+                rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
+                                       f"expansions {res.replan.time_ms:.2f} ms")
+            if res.new_path is not None:
+                rec.path(t, res.new_path)
             if rec.memory_due(t):
                 rec.memory(t, world.geometry, world.memory.values(),
                            world.occupancy.probability())
@@ -204,6 +211,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
                 next_progress = t + 1.0
     finally:
         robot.close()
+        stack.close()
         rec.close()
     wall = time.perf_counter() - wall0
     if spec.log_path is not None:

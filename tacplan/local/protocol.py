@@ -167,6 +167,11 @@ def _tvfh(config: Config, world: WorldModel) -> LocalPolicy:
     return TVFHPolicy(config, world)
 
 
+def _follower(config: Config, world: WorldModel) -> LocalPolicy:
+    from tacplan.local.follower import PathFollower
+    return PathFollower(config, world)
+
+
 def _cbv(config: Config, world: WorldModel) -> LocalPolicy:
     from tacplan.local.cbv import CBVPolicy
     return CBVPolicy(config, world)
@@ -180,6 +185,7 @@ POLICIES: dict[str, PolicyFactory] = {
     "m3": _m3,
     "tvfh": _tvfh,
     "cbv": _cbv,
+    "follower": _follower,
 }
 
 

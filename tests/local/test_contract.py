@@ -151,7 +151,21 @@ def test_reset_forgets(name):
     assert again.command == first.command and np.array_equal(again.costs, first.costs)
 
 
-@pytest.mark.parametrize("name", NAMES)
+AVOIDERS = [n for n in NAMES if n != "follower"]
+
+
+def test_follower_stops_short_of_a_wall_it_is_routed_through():
+    """T-D* Lite's follower leaves avoidance to the replanner, but never drives on into
+    less free distance than it can stop in."""
+    world, frame = build([(0.22, -1.0, 0.22, 1.0)])  # closer than the stop distance
+    d = decide("follower", world, frame, theta_ref=0.0)
+    assert d.rel_heading_rad == pytest.approx(0.0, abs=math.radians(5))
+    assert d.command.v_mps == 0.0
+    world, frame = build([(0.6, -1.0, 0.6, 1.0)])  # room to stop: it may go on
+    assert decide("follower", world, frame, theta_ref=0.0).command.v_mps > 0.0
+
+
+@pytest.mark.parametrize("name", AVOIDERS)
 def test_turns_away_from_a_wall_ahead(name):
     # the wall blocks straight ahead and the right; the route points straight through it.
     # Its end (at 22° from the camera) lies inside the camera's ±35° field of view.
