@@ -19,11 +19,14 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@ $(VENV)/.installed
 
+# The main job: the layered stack (D* Lite + M3 + MPC gate) in the dark on the simulated
+# DHS figure-8, then the map it learned, drawn and exported for Nav2.
+RUN_STEM := $(OUT)/run/figure8-layered-dstar-dark-s0
 run: $(VENV)/.installed
-	$(BIN)/tacplan map build examples/corridor_contacts.csv --out $(OUT)/corridor.npz
-	$(BIN)/tacplan map info $(OUT)/corridor.npz
-	$(BIN)/tacplan map show $(OUT)/corridor.npz --png $(OUT)/corridor.png
-	$(BIN)/tacplan map convert $(OUT)/corridor.npz $(OUT)/corridor.yaml
+	$(BIN)/tacplan run --policy layered-dstar --lighting dark --png --out $(OUT)/run
+	$(BIN)/tacplan map from-log $(RUN_STEM).mcap --out $(RUN_STEM).map.npz
+	$(BIN)/tacplan map show $(RUN_STEM).map.npz --png $(RUN_STEM).map.png
+	$(BIN)/tacplan map convert $(RUN_STEM).map.npz $(RUN_STEM).map.yaml
 
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

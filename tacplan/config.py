@@ -399,4 +399,14 @@ def load_config(path: str | Path | None = None) -> Config:
     return _build(Config, _merge(base, _read_toml(path), str(path), ()), str(path), ())
 
 
+def loads_config(text: str, where: str = "<string>") -> Config:
+    """Load a config from TOML text (e.g. the resolved config recorded in a run log)."""
+    try:
+        over = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    base = tomllib.loads(default_toml_text())
+    return _build(Config, _merge(base, over, where, ()), where, ())
+
+
 DEFAULT = load_config()

@@ -62,6 +62,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--png", required=True, metavar="OUT.png")
     s.set_defaults(func=_show)
 
+    fl = msub.add_parser("from-log", help="the contact map a recorded run built")
+    fl.add_argument("log", metavar="LOG.mcap")
+    fl.add_argument("--out", required=True, metavar="MAP.npz", help=".npz or ROS .yaml")
+    fl.add_argument("--at-s", type=float, help="the map at this time of the run")
+    fl.set_defaults(func=_from_log)
+
     c = msub.add_parser("convert", help="native .npz <-> ROS map_server .yaml/.pgm")
     c.add_argument("src", metavar="IN")
     c.add_argument("dst", metavar="OUT")
@@ -129,6 +135,24 @@ def _show(args: argparse.Namespace) -> int:
     cmap = load_any(args.map)
     draw_contact_map(cmap, args.png, title=Path(args.map).name)
     print(f"wrote {args.png}", file=sys.stdout)
+    return 0
+
+
+def _from_log(args: argparse.Namespace) -> int:
+    from tacplan.experiments.replay import replay_world
+    from tacplan.maps.build import contact_map_from_world
+
+    until = math.inf if args.at_s is None else args.at_s
+    world, log = replay_world(args.log, until)
+    meta = log.meta()
+    extra = dict(meta.extra) if meta is not None else {}
+    extra.update({"source_log": str(args.log), "seed": meta.seed if meta else None})
+    cmap = contact_map_from_world(world, extra)
+    save_any(cmap, args.out)
+    c = cmap.counts()
+    print(f"wrote {args.out}: replayed {len(log.messages.get('/odom', []))} ticks to "
+          f"t = {cmap.time_s:.2f} s, {len(cmap.contacts)} contacts, {c['occupied']} occupied,"
+          f" {c['free']} free cells")
     return 0
 
 

@@ -63,6 +63,9 @@ def _run(args: argparse.Namespace) -> int:
     spec.check()
     load_course(args.course)  # a bad course fails before any output is created
     out.mkdir(parents=True, exist_ok=True)
+    # a rerun of the same trial replaces its outputs (the log writer never overwrites)
+    for old in out.glob(f"{stem}.*"):
+        old.unlink()
     bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
     res = run_trial(spec, cfg, progress=bar)
     if bar is not None:
