@@ -25,7 +25,7 @@ def trial(tmp_path_factory):
 
 def test_replay_equals_the_live_map(trial):
     res, _ = trial
-    world, log = replay_world(res.log_path)
+    world, _ = replay_world(res.log_path)
     assert world.geometry == res.final_map.geometry
     np.testing.assert_array_equal(world.occupancy.logodds, res.final_map.logodds)
     np.testing.assert_allclose(world.memory.values(), res.final_map.memory, rtol=1e-12,
@@ -63,7 +63,7 @@ def test_bad_logs(tmp_path, capsys):
 
 def test_grid_snapshot_check(trial):
     res, _ = trial
-    world, log = replay_world(res.log_path)
+    _, log = replay_world(res.log_path)
     # the last 1 Hz snapshot generally predates the end: check one at its own time
     g = log.grids()[-1]
     w2, _ = replay_world(res.log_path, until_s=g.t_s)
@@ -72,8 +72,10 @@ def test_grid_snapshot_check(trial):
         from tacplan.experiments.replay import ticks
 
         class Empty:
-            messages: dict = {}
             path = "empty"
+
+            def __init__(self):
+                self.messages = {}
 
             def tactile_samples(self):
                 return []
