@@ -2,8 +2,10 @@
 
 1. 200 × 200 grid, 5 cm cells, random rectangular obstacles: the robot has planned corner to
    corner and moved 3 cells along its path; then the 5 path cells 3–7 cells ahead of it turn
-   occupied. D* Lite ``update`` + ``plan`` (the repair) against A* from scratch on the new
-   field — the same costs are asserted. Median over maps.
+   occupied. D* Lite ``update(field, changed)`` + ``plan`` (the repair; ``changed`` from
+   ``CostField.updated``, as the layered stack feeds it from the world model's change list)
+   against A* from scratch on the new field — the same costs are asserted. Median over maps
+   of the per-map speed-up, and the median, p90 and worst repair times.
 2. The initial plans on those maps: D* Lite / A* time ratio (median).
 3. 400 × 400 initial D* Lite plan (and A*), median over maps.
 4. RRT* (OMPL RRTstar, InformedRRTstar, BIT*) cost / 8-connected A* cost within a 0.5 s
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import statistics
 import time
 
@@ -78,17 +81,21 @@ def bench_grid(n: int, maps: int, repair: bool) -> dict:
         pts = rd.path.points
         robot = tuple(pts[3])
         st = f.state.copy()
+        cells = []
         for p in pts[6:11]:
             ix, iy = f.locate(*p)
             st[iy, ix] = 1
-        f2 = f.rebuilt(st)
+            cells.append(iy * n + ix)
+        # The world model lists the changed cells; the field reports whose costs changed.
+        f2, changed = f.updated(np.array(cells), st)
+        assert np.array_equal(changed, f.rebuilt(st).changed_cells(f))
 
-        def repair_once(f2=f2, robot=robot, g=g, dstar=dstar):
-            dstar.update(f2)
+        def repair_once(f2=f2, changed=changed, robot=robot, g=g, dstar=dstar):
+            dstar.update(f2, changed)
             return dstar.plan(robot, g)
 
         rd2, td2 = timed(repair_once)
-        astar.update(f2)
+        astar.update(f2, changed)
         ra2, ta2 = timed(lambda: astar.plan(robot, g))  # noqa: B023
         assert ra2.cost == rd2.cost, (ra2.cost, rd2.cost)
         rep_d.append(td2)
@@ -101,6 +108,8 @@ def bench_grid(n: int, maps: int, repair: bool) -> dict:
         out.update(rep_d_ms=med(rep_d) * 1e3, rep_a_ms=med(rep_a) * 1e3,
                    rep_ratio=med([a / d for d, a in zip(rep_d, rep_a, strict=True)]),
                    rep_ratio_min=min(a / d for d, a in zip(rep_d, rep_a, strict=True)),
+                   rep_d_p90_ms=float(np.percentile(rep_d, 90)) * 1e3,
+                   rep_d_max_ms=max(rep_d) * 1e3,
                    rep_expansions=med(rep_exp))
     return out
 
@@ -143,12 +152,14 @@ def main() -> None:
     args = ap.parse_args()
     maps200, maps400, seeds = (5, 3, 2) if args.quick else (15, 7, 4)
     t0 = time.perf_counter()
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     b200 = bench_grid(200, maps200, repair=True)
     print(f"200x200, {maps200} maps, 5 cells blocked 3-7 cells ahead of the robot:")
     print(f"  repair: D* Lite {b200['rep_d_ms']:.3f} ms ({b200['rep_expansions']:.0f} "
           f"expansions) vs A* from scratch {b200['rep_a_ms']:.2f} ms -> median "
           f"{b200['rep_ratio']:.0f}x faster (worst map {b200['rep_ratio_min']:.0f}x; "
           "target >= 30x)")
+    print(f"  repair times: p90 {b200['rep_d_p90_ms']:.3f} ms, worst {b200['rep_d_max_ms']:.3f} ms")
     print(f"  initial plan: D* Lite {b200['init_d_ms']:.2f} ms vs A* {b200['init_a_ms']:.2f} ms"
           f" -> ratio {b200['init_ratio']:.2f} (target <= 2)")
     b400 = bench_grid(400, maps400, repair=False)

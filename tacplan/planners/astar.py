@@ -14,6 +14,8 @@ import logging
 import time
 from heapq import heappop, heappush
 
+import numpy as np
+
 from tacplan.planners.costs import CostField, Lattice, check_budget, failed
 from tacplan.types import PlanResult, PlanStatus
 
@@ -44,10 +46,16 @@ class AStarPlanner:
         """The cost field queries run on."""
         return self._field
 
-    def update(self, field: CostField) -> None:
-        """Plan on ``field`` from now on (A* keeps no search state to repair)."""
+    def update(self, field: CostField, changed: np.ndarray | None = None) -> None:
+        """Plan on ``field`` from now on (A* keeps no search state to repair).
+
+        ``changed``: flat indices of the cells whose cost may differ from the previous field
+        (as :meth:`CostField.updated` reports them); ``None`` diffs the two fields.
+        """
         if field.geometry == self._field.geometry:
-            self._lat.apply(field, field.changed_cells(self._field))
+            if changed is None:
+                changed = field.changed_cells(self._field)
+            self._lat.apply(field, changed)
         else:
             self._lat = Lattice(field)
         self._field = field

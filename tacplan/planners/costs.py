@@ -28,6 +28,13 @@ metres, so every search sums integers exactly (float keys broke D* Lite on ties,
 REFERENCE.md) and A*, D* Lite and a Dijkstra oracle agree bit for bit. Lengths are exact to
 ``r · 2^-30`` per diagonal step.
 
+**Incremental versions.** :meth:`CostField.updated` builds the next version from inputs that
+changed at listed cells only: it recomputes the lethal mask only within the inflation radius
+of the cells whose lethality source changed, the costs only there and at the listed cells,
+shares every array that did not change (all arrays are read-only), and reports exactly the
+cells whose half-edge costs changed — what D* Lite (Koenig & Likhachev 2002) repairs. The
+result equals a full rebuild bit for bit.
+
 Frames and units: world frame, metres; arrays ``[iy, ix]`` of shape ``(ny, nx)`` as in
 :mod:`tacplan.maps.grid`.
 """
@@ -36,6 +43,7 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +58,9 @@ from tacplan.types import Path, PlanResult, PlanStatus
 Q_HALF = 1 << 29
 #: Integer cost units per cell edge length: ``metres = units · r / Q_UNIT``.
 Q_UNIT = 1 << 30
+#: A blocked cell's half-edge cost in a :class:`Lattice`: above any finite path cost (D* Lite
+#: refuses fields whose path sums could reach 2^59), so an edge into it never improves one.
+BLOCKED_Q = 1 << 60
 _SQRT2 = math.sqrt(2.0)
 
 UNKNOWN_POLICIES = ("optimistic", "pessimistic", "cost")
@@ -116,6 +127,13 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def with_cells(base: np.ndarray, flat: np.ndarray, vals: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``base`` with the flat cells ``flat`` set to ``vals``."""
+    out = base.copy()
+    out.reshape(-1)[flat] = vals
+    return _readonly(out)
+
+
 class CostField:
     """One version of the cost field over a grid; ready when constructed, then immutable.
 
@@ -125,8 +143,8 @@ class CostField:
     Raises InputError on shapes or values that do not fit the geometry.
     """
 
-    __slots__ = ("_unit_m", "cost", "geometry", "half_axial_q", "half_diag_q", "lethal",
-                 "memory", "params", "probability", "source", "state", "uniform", "version")
+    __slots__ = ("_n_costly", "_unit_m", "cost", "geometry", "half_axial_q", "half_diag_q",
+                 "lethal", "memory", "params", "probability", "source", "state", "version")
 
     def __init__(self, geometry: GridGeometry, state: np.ndarray,
                  memory: np.ndarray | None = None, params: CostParams | None = None, *,
@@ -176,9 +194,14 @@ class CostField:
         self.half_diag_q = _readonly(hd)
         c[self.lethal] = np.inf
         self.cost = _readonly(c)
-        free = ~self.lethal
-        self.uniform = bool(np.all(ha[free] == Q_HALF))
+        # Free cells hold ha >= Q_HALF and lethal ones 0: "costly" = free and above 1.
+        self._n_costly = int(np.count_nonzero(ha > Q_HALF))
         self._unit_m = geometry.resolution_m / Q_UNIT
+
+    @property
+    def uniform(self) -> bool:
+        """True when every free cell costs exactly 1 (quantised): cost = length."""
+        return self._n_costly == 0
 
     def _inflate(self, src: np.ndarray) -> np.ndarray:
         r = self.params.inflation_m
@@ -194,6 +217,149 @@ class CostField:
         """The next version: same geometry and parameters, new grids, ``version + 1``."""
         return CostField(self.geometry, state, memory, self.params,
                          probability=probability, version=self.version + 1)
+
+    def _disk(self) -> tuple[np.ndarray, np.ndarray]:
+        """Offsets ``(dy, dx)`` of the cells whose centres lie within ``inflation_m`` of a
+        cell's centre — the same test as :meth:`_inflate`'s distance transform."""
+        r = self.params.inflation_m
+        res = self.geometry.resolution_m
+        k = math.floor(r / res) + 1
+        dy, dx = np.mgrid[-k:k + 1, -k:k + 1]
+        inside = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * res <= r + 1e-9 * res
+        return dy[inside].ravel(), dx[inside].ravel()
+
+    def _around(self, flat: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """Unique in-grid flat indices of ``flat`` shifted by every offset ``(dy, dx)``."""
+        nx, ny = self.geometry.nx, self.geometry.ny
+        yy = (flat // nx)[:, None] + dy[None, :]
+        xx = (flat % nx)[:, None] + dx[None, :]
+        ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
+        return np.unique(yy[ok] * nx + xx[ok])
+
+    def updated(self, cells: np.ndarray, state: np.ndarray, memory: np.ndarray | None = None,
+                *, probability: np.ndarray | None = None,
+                version: int | None = None) -> tuple[CostField, np.ndarray]:
+        """The next version when the inputs changed at ``cells`` only, and the flat indices
+        (sorted, unpadded) whose cost or lethality changed from this version.
+
+        ``cells`` are flat row-major indices (the world model's
+        ``WorldModel.changed_since``). ``state``, ``memory`` and ``probability`` are each
+        the full ``(ny, nx)`` grid (read at ``cells`` only) or a 1-D array of one value per
+        listed cell (then the cells must be distinct); ``None`` keeps this version's
+        ``memory`` / ``probability``. Every cell not listed keeps this version's inputs —
+        so the result equals ``CostField(geometry, new inputs, params)`` exactly when the
+        new inputs differ from this version's only at ``cells``. (Memory decay alone is not
+        a change: the world model does not list it, and the field keeps the decayed-from
+        values there until those cells are listed or the field is rebuilt.)
+
+        The lethal mask is recomputed only within ``inflation_m`` of the cells whose
+        lethality source changed, the costs only at those cells and the listed ones; a
+        change too large for that to pay falls back to a full rebuild (same result).
+        ``version`` defaults to ``self.version + 1``. Raises InputError for an index off
+        the grid, values of the wrong shape, or invalid values.
+        """
+        g = self.geometry
+        n = g.size
+        raw = np.asarray(cells, dtype=np.int64).ravel()
+        cells = np.unique(raw)
+        if cells.size and (cells[0] < 0 or cells[-1] >= n):
+            raise InputError(f"changed cells must be flat indices in [0, {n}), got "
+                             f"{int(cells[0])}..{int(cells[-1])}")
+        ver = self.version + 1 if version is None else int(version)
+
+        def values(a: np.ndarray, name: str, dtype) -> np.ndarray:
+            arr = np.asarray(a)
+            if arr.shape == g.shape:
+                return arr.reshape(-1)[cells].astype(dtype)
+            if arr.ndim == 1 and arr.shape[0] == raw.size:
+                if raw.size != cells.size:
+                    raise InputError(f"per-cell {name} values need distinct cells")
+                return arr[np.argsort(raw, kind="stable")].astype(dtype)
+            raise InputError(f"{name} of shape {arr.shape}: give the {g.shape} grid or one "
+                             f"value per changed cell ({raw.size})")
+
+        def with_values(base: np.ndarray, vals: np.ndarray) -> np.ndarray:
+            out = base.copy()
+            out.reshape(-1)[cells] = vals
+            return _readonly(out)
+
+        sv = values(state, "state", np.int8)
+        if not np.all(np.isin(sv, (FREE, OCCUPIED, UNKNOWN))):
+            raise InputError("cost field state holds values other than FREE/OCCUPIED/UNKNOWN")
+        st = with_values(self.state, sv)
+        mem = self.memory
+        if memory is not None:
+            mv = values(memory, "memory", np.float64)
+            if not np.all(np.isfinite(mv)) or np.any(mv < 0):
+                raise InputError("cost field memory must be finite and >= 0 everywhere")
+            mem = with_values(self.memory, mv)
+        p = self.params
+        prob = self.probability
+        if probability is not None:
+            if prob is None:  # the lethality source switches grid-wide: rebuild
+                pr = np.asarray(probability, dtype=np.float64)
+                if pr.shape != g.shape:
+                    raise InputError(f"probability shape {pr.shape} != grid shape {g.shape} "
+                                     "(this field holds none to update per cell)")
+                full = CostField(g, st, mem, p, probability=pr, version=ver)
+                return full, full.changed_cells(self)
+            prob = with_values(self.probability, values(probability, "probability",
+                                                        np.float64))
+        flat_st = st.reshape(-1)
+        if p.lethal_probability is not None and prob is not None:
+            src_c = prob.reshape(-1)[cells] > p.lethal_probability
+        else:
+            src_c = flat_st[cells] == OCCUPIED
+        if p.unknown_policy == "pessimistic":
+            src_c = src_c | (flat_st[cells] == UNKNOWN)
+        src_changed = cells[src_c != self.source.reshape(-1)[cells]]
+        source, lethal = self.source, self.lethal
+        todo = cells
+        if src_changed.size:
+            source = with_values(self.source, src_c)
+            dy, dx = self._disk()
+            region = self._around(src_changed, dy, dx)  # cells whose lethality may change
+            if region.size * dy.size > 4 * n:  # the local pass would not pay
+                full = CostField(g, st, mem, p, probability=prob, version=ver)
+                return full, full.changed_cells(self)
+            nx, ny = g.nx, g.ny
+            yy = (region // nx)[:, None] + dy[None, :]
+            xx = (region % nx)[:, None] + dx[None, :]
+            ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
+            hit = source[np.where(ok, yy, 0), np.where(ok, xx, 0)] & ok
+            lethal = self.lethal.copy()
+            lethal.reshape(-1)[region] = hit.any(axis=1)
+            lethal = _readonly(lethal)
+            todo = np.union1d(cells, region)
+        c = 1.0 + p.memory_weight * np.clip(mem.reshape(-1)[todo] / p.memory_ref, 0.0, 1.0)
+        if p.unknown_policy == "cost":
+            c = c + np.where(flat_st[todo] == UNKNOWN, p.unknown_cost, 0.0)
+        ha = np.rint(c * Q_HALF).astype(np.int64)
+        hd = np.rint(c * (_SQRT2 * Q_HALF)).astype(np.int64)
+        leth = lethal.reshape(-1)[todo]
+        ha[leth] = 0
+        hd[leth] = 0
+        c[leth] = np.inf
+        old_ha = self.half_axial_q.reshape(-1)[todo]
+        diff = (ha != old_ha) | (hd != self.half_diag_q.reshape(-1)[todo])
+        changed = todo[diff]
+        out = object.__new__(CostField)
+        out.geometry, out.params, out.version = g, p, ver
+        out.state, out.memory, out.probability = st, mem, prob
+        out.source, out.lethal = source, lethal
+        out._unit_m = self._unit_m
+        if changed.size:
+            sel = todo[diff]
+            out.half_axial_q = with_cells(self.half_axial_q, sel, ha[diff])
+            out.half_diag_q = with_cells(self.half_diag_q, sel, hd[diff])
+            out._n_costly = (self._n_costly - int(np.count_nonzero(old_ha[diff] > Q_HALF)) +
+                             int(np.count_nonzero(ha[diff] > Q_HALF)))
+        else:
+            out.half_axial_q, out.half_diag_q = self.half_axial_q, self.half_diag_q
+            out._n_costly = self._n_costly
+        cdiff = c != self.cost.reshape(-1)[todo]
+        out.cost = with_cells(self.cost, todo[cdiff], c[cdiff]) if cdiff.any() else self.cost
+        return out, changed
 
     # -- queries --------------------------------------------------------------------------
 
@@ -293,16 +459,20 @@ class CostField:
 
 
 class Lattice:
-    """The 8-connected graph of a :class:`CostField` as plain Python lists, for fast search.
+    """The 8-connected graph of a :class:`CostField` in flat arrays, for fast search.
 
     The grid is padded with a one-cell lethal border so neighbour loops need no bounds test;
-    a padded index is ``p = (iy + 1)·W + (ix + 1)`` with ``W = nx + 2``. ``blocked[p]`` is
-    the lethal flag, ``ha[p]`` / ``hd[p]`` the quantised half-edge costs (see the module doc):
-    axial edge ``u–v`` costs ``ha[u] + ha[v]``, a diagonal ``hd[u] + hd[v]`` when the two
-    cells it passes between are not blocked. ``xs``/``ys`` give each padded cell's column
-    and row (padded). Heuristic constants ``h_axial`` and ``h_diag`` are admissible lower
-    bounds of an axial / diagonal step shrunk by 2^-16 so that A* and D* Lite break f-ties
-    toward the goal; the octile distance with them is consistent.
+    a padded index is ``p = (iy + 1)·W + (ix + 1)`` with ``W = nx + 2``. ``blocked[p]`` (a
+    bytearray) is the lethal flag, ``ha[p]`` / ``hd[p]`` (``array('q')``) the quantised
+    half-edge costs (see the module doc): axial edge ``u–v`` costs ``ha[u] + ha[v]``, a
+    diagonal ``hd[u] + hd[v]`` when the two cells it passes between are not blocked.
+    A blocked cell's half-costs are ``BLOCKED_Q`` (not the field's 0), so searches may skip
+    the blocked test of an edge's far end. ``xs``/``ys`` give each padded cell's column and
+    row (padded). Flat typed arrays, not
+    lists: no per-cell Python objects for the garbage collector to walk. Heuristic
+    constants ``h_axial`` and ``h_diag`` are admissible lower bounds of an axial / diagonal
+    step shrunk by 2^-16 so that A* and D* Lite break f-ties toward the goal; the octile
+    distance with them is consistent.
     """
 
     __slots__ = ("W", "axial", "blocked", "diagonal", "geometry", "h_axial", "h_diag", "ha",
@@ -313,18 +483,18 @@ class Lattice:
         self.geometry = g
         self.W = w = g.nx + 2
         self.n = w * (g.ny + 2)
-        blocked = np.ones((g.ny + 2, w), dtype=bool)
+        blocked = np.ones((g.ny + 2, w), dtype=np.uint8)
         blocked[1:-1, 1:-1] = field.lethal
-        ha = np.zeros((g.ny + 2, w), dtype=np.int64)
-        hd = np.zeros((g.ny + 2, w), dtype=np.int64)
-        ha[1:-1, 1:-1] = field.half_axial_q
-        hd[1:-1, 1:-1] = field.half_diag_q
-        self.blocked = blocked.ravel().tolist()
-        self.ha = ha.ravel().tolist()
-        self.hd = hd.ravel().tolist()
+        ha = np.full((g.ny + 2, w), BLOCKED_Q, dtype=np.int64)
+        hd = np.full((g.ny + 2, w), BLOCKED_Q, dtype=np.int64)
+        ha[1:-1, 1:-1] = np.where(field.lethal, BLOCKED_Q, field.half_axial_q)
+        hd[1:-1, 1:-1] = np.where(field.lethal, BLOCKED_Q, field.half_diag_q)
+        self.blocked = bytearray(blocked.tobytes())
+        self.ha = _int_array(ha)
+        self.hd = _int_array(hd)
         cols, rows = np.meshgrid(np.arange(w), np.arange(g.ny + 2))
-        self.xs = cols.ravel().tolist()
-        self.ys = rows.ravel().tolist()
+        self.xs = _int_array(cols)
+        self.ys = _int_array(rows)
         self.axial = (1, -1, w, -w)
         # (offset, side a, side b): the two cells a diagonal passes between.
         self.diagonal = ((w + 1, 1, w), (w - 1, -1, w), (-w + 1, 1, -w), (-w - 1, -1, -w))
@@ -332,6 +502,26 @@ class Lattice:
         dg = 2 * round(_SQRT2 * Q_HALF)
         self.h_axial = ax - (ax >> 16)
         self.h_diag = dg - (dg >> 16)
+
+    def heuristic_table(self) -> tuple[array, array, int]:
+        """``(vc, table, offset)`` with ``heuristic(a, b) == table[vc[b] - vc[a] + offset]``
+        for every pair of padded cells: one subtraction and two look-ups per heuristic.
+
+        ``vc[p] = row·2W + column`` is a "virtual" index whose differences determine
+        ``(dy, dx)`` uniquely (``|dx| < W``); the table holds the octile bound for every
+        difference — about 4 entries (32 bytes) per padded cell.
+        """
+        w, h = self.W, self.geometry.ny + 2
+        stride = 2 * w
+        offset = (h - 1) * stride + (w - 1)
+        d = np.arange(2 * offset + 1, dtype=np.int64) - offset
+        dy = (d + (w - 1)) // stride
+        dx = np.abs(d - dy * stride)
+        dy = np.abs(dy)
+        lo, hi = np.minimum(dx, dy), np.maximum(dx, dy)
+        table = self.h_axial * (hi - lo) + self.h_diag * lo
+        vc = (np.asarray(self.ys) * stride + np.asarray(self.xs)).astype(np.int64)
+        return _int_array(vc), _int_array(table), offset
 
     def pad(self, ix: int, iy: int) -> int:
         """Padded index of cell (ix, iy)."""
@@ -345,14 +535,17 @@ class Lattice:
 
     def apply(self, field: CostField, flat: np.ndarray) -> None:
         """Copy the cells ``flat`` (unpadded indices) of ``field`` into the lattice."""
-        lethal = field.lethal.reshape(-1)
-        ha = field.half_axial_q.reshape(-1)
-        hd = field.half_diag_q.reshape(-1)
-        for f, p in zip(np.asarray(flat).tolist(), self.padded_of_flat(flat).tolist(),
-                        strict=True):
-            self.blocked[p] = bool(lethal[f])
-            self.ha[p] = int(ha[f])
-            self.hd[p] = int(hd[f])
+        flat = np.asarray(flat, dtype=np.int64).ravel()
+        leth = field.lethal.reshape(-1)[flat]
+        lethal = leth.tolist()
+        ha = np.where(leth, BLOCKED_Q, field.half_axial_q.reshape(-1)[flat]).tolist()
+        hd = np.where(leth, BLOCKED_Q, field.half_diag_q.reshape(-1)[flat]).tolist()
+        blocked, sha, shd = self.blocked, self.ha, self.hd
+        for p, b, a, d in zip(self.padded_of_flat(flat).tolist(), lethal, ha, hd,
+                              strict=True):
+            blocked[p] = b
+            sha[p] = a
+            shd[p] = d
 
     def centres(self, padded: list[int]) -> np.ndarray:
         """World coordinates (K, 2) of the centres of padded cells."""
@@ -392,6 +585,13 @@ class Lattice:
         path = Path(self.centres(cells))
         return PlanResult(PlanStatus.OK, path, field.units_to_m(units), path.length_m,
                           expansions, (time.perf_counter() - t0_s) * 1e3)
+
+
+def _int_array(a: np.ndarray) -> array:
+    """A flat ``array('q')`` copy of an integer numpy array."""
+    out = array("q")
+    out.frombytes(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    return out
 
 
 def failed(status: PlanStatus, expansions: int, t0_s: float) -> PlanResult:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from tacplan.errors import InputError
 from tacplan.planners.astar import AStarPlanner
 from tacplan.planners.costs import CostField
@@ -32,8 +34,12 @@ class GlobalPlanner(Protocol):
         """The cost field the next query plans on."""
         ...
 
-    def update(self, field: CostField) -> None:
-        """Plan on a newer version of the field (same or different geometry)."""
+    def update(self, field: CostField, changed: np.ndarray | None = None) -> None:
+        """Plan on a newer version of the field (same or different geometry).
+
+        ``changed``: flat indices of every cell whose cost may differ from the previous
+        field (what :meth:`CostField.updated` reports); ``None`` lets the planner diff.
+        """
         ...
 
     def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> PlanResult:

@@ -180,8 +180,9 @@ class RRTStarPlanner:
         """The cost field queries run on."""
         return self._field
 
-    def update(self, field: CostField) -> None:
-        """Plan on ``field`` from now on (each query builds its tree from scratch)."""
+    def update(self, field: CostField, changed: np.ndarray | None = None) -> None:
+        """Plan on ``field`` from now on (each query builds its tree from scratch, so the
+        ``changed`` cells are not needed)."""
         self._field = field
         self._components = label(~field.lethal)[0]
 

@@ -139,3 +139,73 @@ def test_check_budget(bad):
     assert check_budget(None) is None and check_budget(0.25) == 0.25
     with pytest.raises(InputError, match="required"):
         check_budget(None, required=True)
+
+
+def _same_field(a: CostField, b: CostField) -> None:
+    for name in ("state", "memory", "source", "lethal", "half_axial_q", "half_diag_q", "cost"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.uniform == b.uniform and a.version == b.version
+
+
+@pytest.mark.parametrize("policy", ["optimistic", "pessimistic", "cost"])
+@pytest.mark.parametrize("inflation_cells", [0, 1, 2.5])
+def test_incremental_update_equals_a_full_rebuild(policy, inflation_cells):
+    """Random change sequences: ``updated`` is bit-identical to a rebuild, and the cells it
+    reports are exactly those whose half-edge costs changed."""
+    rng = np.random.default_rng(int(inflation_cells * 10) + len(policy))
+    geom = GridGeometry(0.1, -0.5, 0.3, 23, 17)
+    params = CostParams(memory_weight=1.5, inflation_m=inflation_cells * 0.1,
+                        unknown_policy=policy, unknown_cost=0.8)
+    st = rng.choice(np.array([-1, 0, 0, 0, 1], np.int8), geom.shape)
+    mem = rng.random(geom.shape) * (rng.random(geom.shape) < 0.3)
+    f = CostField(geom, st, mem, params)
+    for step in range(60):
+        k = int(rng.integers(0, 12)) if step % 10 else int(rng.integers(100, 300))
+        cells = rng.choice(geom.size, k)
+        st2, mem2 = f.state.copy(), f.memory.copy()
+        st2.ravel()[cells] = rng.choice(np.array([-1, 0, 1], np.int8), k)
+        mem2.ravel()[cells] = rng.random(k) * 2
+        per_cell = step % 3 == 0 and len(np.unique(cells)) == k
+        if per_cell:
+            g2, changed = f.updated(cells, st2.ravel()[cells], mem2.ravel()[cells])
+        else:
+            g2, changed = f.updated(cells, st2, mem2)
+        full = CostField(geom, st2, mem2, params, version=f.version + 1)
+        _same_field(g2, full)
+        assert np.array_equal(changed, full.changed_cells(f))
+        f = g2
+
+
+def test_incremental_update_with_probability_and_errors():
+    geom = GridGeometry(0.1, 0.0, 0.0, 12, 9)
+    rng = np.random.default_rng(4)
+    prob = rng.random(geom.shape)
+    params = CostParams(lethal_probability=0.7, inflation_m=0.15)
+    st = np.zeros(geom.shape, np.int8)
+    f = CostField(geom, st, params=params, probability=prob)
+    for _ in range(20):
+        cells = rng.choice(geom.size, 4, replace=False)
+        p2 = f.probability.copy()
+        p2.ravel()[cells] = rng.random(4)
+        g2, changed = f.updated(cells, f.state, probability=p2)
+        full = CostField(geom, f.state, params=params, probability=p2, version=f.version + 1)
+        _same_field(g2, full)
+        assert np.array_equal(changed, full.changed_cells(f))
+        f = g2
+    with pytest.raises(InputError, match="flat indices"):
+        f.updated([geom.size], f.state)
+    with pytest.raises(InputError, match="shape"):
+        f.updated([1, 2], np.zeros(5, np.int8))
+    with pytest.raises(InputError, match="distinct"):
+        f.updated([1, 1], np.zeros(2, np.int8))
+    with pytest.raises(InputError, match="FREE/OCCUPIED/UNKNOWN"):
+        f.updated([1], np.array([7], np.int8))
+    same, changed = f.updated([], f.state)
+    assert changed.size == 0 and same.version == f.version + 1
+
+
+def test_updated_shares_unchanged_arrays():
+    st, f = blank(inflation_m=0.1)
+    g2, changed = f.updated([0], st)
+    assert changed.size == 0
+    assert g2.lethal is f.lethal and g2.half_axial_q is f.half_axial_q

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tacplan.maps.grid import GridGeometry
 from tacplan.planners.astar import AStarPlanner
@@ -118,3 +119,54 @@ def test_memory_change_reroutes():
     r = d.plan(s, g)
     assert r.cost == AStarPlanner(f2).plan(s, g).cost
     assert r.cost > straight.cost
+
+
+def test_explicit_changed_cells_match_the_diff_through_random_changes():
+    """update(field, changed) from CostField.updated repairs exactly like the diff path."""
+    rng = np.random.default_rng(11)
+    f = open_field(50)
+    f = CostField(f.geometry, f.state, rng.random(f.geometry.shape),
+                  CostParams(memory_weight=2.0, inflation_m=0.05))
+    g = f.cell_centre(48, 48)
+    by_list, by_diff = DStarLitePlanner(f), DStarLitePlanner(f)
+    start = f.cell_centre(1, 1)
+    for _ in range(40):
+        a = by_list.plan(start, g)
+        b = by_diff.plan(start, g)
+        assert a.cost == b.cost == AStarPlanner(by_list.field).plan(start, g).cost
+        if a.path is not None and len(a.path) > 3:
+            start = tuple(a.path.points[2])
+        cells = rng.choice(f.geometry.size, int(rng.integers(1, 9)))
+        st = f.state.copy()
+        mem = f.memory.copy()
+        st.ravel()[cells] = rng.choice(np.array([0, 0, 1], np.int8), len(cells))
+        mem.ravel()[cells] = rng.random(len(cells)) * 2
+        st[1, 1] = st[48, 48] = 0
+        f, changed = f.updated(cells, st, mem)
+        by_list.update(f, changed)
+        by_diff.update(f)
+        if f.lethal[f.locate(*start)[::-1]]:
+            start = f.cell_centre(1, 1)
+
+
+def test_reused_path_tail_is_valid_and_optimal():
+    """After a repair the returned path (prefix + reused tail) is contiguous, clear and
+    costs what A* finds."""
+    f = open_field(80)
+    s, g = f.cell_centre(1, 1), f.cell_centre(78, 78)
+    d = DStarLitePlanner(f)
+    pts = d.plan(s, g).path.points
+    st = f.state.copy()
+    for p in pts[8:11]:
+        ix, iy = f.locate(*p)
+        st[iy, ix] = 1
+    cells = np.flatnonzero(st.ravel() != f.state.ravel())
+    f2, changed = f.updated(cells, st)
+    d.update(f2, changed)
+    r = d.plan(tuple(pts[3]), g)
+    assert r.cost == AStarPlanner(f2).plan(tuple(pts[3]), g).cost
+    q = r.path.points
+    steps = np.abs(np.diff(q, axis=0)) / f.geometry.resolution_m
+    assert np.all(np.isclose(steps.max(axis=1), 1.0))
+    assert f2.polyline_clear(q)
+    assert r.cost == pytest.approx(f2.line_integral(q), rel=1e-9)
