@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "tacplan.cli.plan_cmd",
     "tacplan.cli.logs_cmd",
     "tacplan.cli.run_cmd",
+    "tacplan.cli.replan_cmd",
 ]
 
 
