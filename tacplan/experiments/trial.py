@@ -36,7 +36,7 @@ from tacplan.sim.camera import Lighting
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.sim.route import PurePursuit, RouteTracker
-from tacplan.stack import ALGORITHMS, Stack, algorithm
+from tacplan.stack import ALGORITHMS, Stack, TickResult, algorithm
 
 log = logging.getLogger(__name__)
 
@@ -99,9 +99,12 @@ def trial_spec(course: Course, config: Config, laps: int) -> TrialSpec:
 
 
 def run_trial(spec: TrialSpecIn, config: Config,
-              progress: Callable[[float, float], None] | None = None) -> TrialResult:
+              progress: Callable[[float, float], None] | None = None,
+              on_tick: Callable[[TickResult], None] | None = None) -> TrialResult:
     """Run one trial; ``progress(sim_time_s, time_limit_s)`` is called about once per
-    simulated second. Raises InputError for a bad spec or course."""
+    simulated second; ``on_tick(result)`` once per tick with the stack's
+    :class:`~tacplan.stack.TickResult`, after the command is sent and outside the timed tick
+    (e.g. to collect ``result.gate.solve_s``). Raises InputError for a bad spec or course."""
     spec.check()
     course = load_course(spec.course)
     rng = np.random.default_rng(spec.seed)
@@ -145,6 +148,8 @@ def run_trial(spec: TrialSpecIn, config: Config,
                 else ()
             res = stack.tick(state, samples, camera)
             robot.send(res.command)
+            if on_tick is not None:
+                on_tick(res)
             stack.plan_between_ticks(state)
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose
