@@ -294,9 +294,12 @@ class GlobalLayer:
                 self._checkpoint += 1  # a checkpoint inside an obstacle: take the next
             return None
         if self.path is not None and goal == self.path_goal:
-            old_ok = self.field.polyline_clear(self.path.points)
-            if old_ok:
-                old_cost = self.field.line_integral(self.path.points)
+            # compare with what is left of the old path from where the new one starts
+            old = Polyline(self.path.points)
+            start = res.path.points[0]
+            rest = old.tail(old.project(float(start[0]), float(start[1]))[0])
+            if self.field.polyline_clear(rest):
+                old_cost = self.field.line_integral(rest)
                 if not res.cost < (1.0 - self.config.layered.switch_margin) * old_cost:
                     return None
         self.path = res.path
@@ -423,12 +426,22 @@ class Stack:
             command = clamp_command(decision.command, rc.v_max_mps, rc.omega_max_radps)
             limit = SpeedLimit(command.v_mps, decision.policy,
                                "contact" if decision.contact_slowed else "policy")
+            if decision.command != command and not (
+                    math.isfinite(decision.command.v_mps) and
+                    math.isfinite(decision.command.omega_radps)):
+                fault = f"policy {decision.policy}: non-finite command {decision.command}"
             if self.gate is not None:
                 gate_res = self._gate(state, rays, decision, ref)
-                if gate_res.v_mps < limit.v_max_mps:
-                    limit = gate_res.limit
-                    command = Command(min(command.v_mps, gate_res.v_mps),
-                                      command.omega_radps, command.tentacle)
+                cap = gate_res.v_mps
+                if not (math.isfinite(cap) and cap >= 0.0):  # a malformed cap: fail closed
+                    fault = f"gate: malformed speed cap {cap!r}"
+                    cap = 0.0
+                elif gate_res.fault is not None:
+                    fault = f"gate {gate_res.fault.kind}: {gate_res.fault.detail}"
+                if cap < limit.v_max_mps:
+                    limit = SpeedLimit(cap, gate_res.limit.source, gate_res.limit.reason)
+                    command = Command(min(command.v_mps, cap), command.omega_radps,
+                                      command.tentacle)
             if state.body_contact:
                 self._reflex_until = state.t_s + self.config.layered.reflex_s
             if state.t_s < self._reflex_until:

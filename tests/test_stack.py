@@ -160,7 +160,7 @@ def test_non_finite_policy_output_gives_stop(monkeypatch, v, w):
     res = step(stack, 1)
     assert res.command == Command.stop() or (res.command.v_mps == 0.0 and
                                              res.command.omega_radps == 0.0)
-    assert res.fault is None
+    assert res.fault is not None and "non-finite" in res.fault  # recorded, not silent
 
 
 @pytest.mark.parametrize("name", ["m3", "layered-dstar"])
@@ -200,10 +200,6 @@ def test_low_gate_cap_lowers_v_high_cap_does_not_raise_it(monkeypatch):
     assert zero.command.v_mps == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: stack.py Stack.tick applies the gate cap after "
-                   "the clamp with `if gate_res.v_mps < limit.v_max_mps` / "
-                   "`min(command.v_mps, gate_res.v_mps)`: a NaN cap is ignored (policy speed "
-                   "passes, fail open) and a negative cap becomes a reverse command")
 @pytest.mark.parametrize("cap", [math.nan, -0.5])
 def test_malformed_gate_cap_fails_closed(monkeypatch, cap):
     stack = make_stack("layered-dstar")
@@ -455,11 +451,6 @@ def test_same_plan_again_is_not_adopted():
     assert gl.adopt(b, 2.0, goal) is None
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: GlobalLayer.adopt (stack.py ~l.299) compares the "
-                   "new plan, which starts at the robot, with the old path's cost from the old "
-                   "path's start (line_integral(self.path.points)), travelled part included: "
-                   "once the robot has gone ~margin of the way, any plan to the same checkpoint "
-                   "wins, even one dearer than the rest of the old path")
 def test_hysteresis_compares_against_the_rest_of_the_old_path():
     gl = make_layer()
     f = gl.field

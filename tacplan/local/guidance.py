@@ -58,7 +58,14 @@ class PathGuide:
                 ds += self.path.length_m
         self._total += ds
         self._s = s
-        tx, ty = self.path.point_at(s + self.lookahead_m)
+        ahead = s + self.lookahead_m
+        tx, ty = self.path.point_at(ahead)
+        if not self.path.closed and ahead > self.path.length_m:
+            # past the end of an open path: keep going the way its last segment points
+            # (odometry may say the end is passed before the robot is really there)
+            h = self.path.heading_at(self.path.length_m)
+            over = ahead - self.path.length_m
+            tx, ty = tx + over * math.cos(h), ty + over * math.sin(h)
         if math.hypot(tx - pose.x_m, ty - pose.y_m) < 1e-6:
             theta = self.path.heading_at(s)
         else:

@@ -78,3 +78,13 @@ class Polyline:
         k = int(np.searchsorted(self._s0, s, side="right") - 1)
         k = min(max(k, 0), len(self._len) - 1)
         return math.atan2(self._d[k, 1], self._d[k, 0])
+
+    def tail(self, s_m: float) -> np.ndarray:
+        """The polyline from arc length ``s_m`` to its end, as (K, 2) points (open
+        polylines; ``s_m`` clamped)."""
+        s = min(max(s_m, 0.0), self.length_m)
+        start = np.array([self.point_at(s)])
+        ends = self._s0 + self._len  # arc length at each segment's end vertex
+        later = self._a[1:][ends[:-1] > s + 1e-12] if len(self._a) > 1 else self._a[:0]
+        last = (self._a[-1] + self._d[-1])[None, :]
+        return np.vstack([start, later, last])
