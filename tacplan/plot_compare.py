@@ -61,7 +61,8 @@ def draw_pareto(labels: Sequence[str], roa_mps: Sequence[float],
                 contacts_per_m: Sequence[float], on_front: Sequence[bool],
                 best: int | None, path: str | Path, title: str = "") -> None:
     """Scatter of rate of advance (m/s) against contacts per metre for each (N, dt), the
-    Pareto front highlighted and joined, each point labelled, the chosen one circled."""
+    Pareto front highlighted and joined, each point labelled (coincident points in one
+    label), the chosen one circled."""
     r = np.asarray(roa_mps, dtype=np.float64)
     c = np.asarray(contacts_per_m, dtype=np.float64)
     f = np.asarray(on_front, dtype=bool)
@@ -71,9 +72,17 @@ def draw_pareto(labels: Sequence[str], roa_mps: Sequence[float],
     if f.any():
         order = np.argsort(c[f])
         ax.plot(c[f][order], r[f][order], color="#d62728", lw=1, zorder=2)
-    for lab, x, y in zip(labels, c, r, strict=True):
-        if np.isfinite(x) and np.isfinite(y):
-            ax.annotate(lab, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    ok = np.isfinite(c) & np.isfinite(r)
+    # points within 1/200 of the axis span share one label (stacked lines)
+    qx = max(float(np.ptp(c[ok])) if ok.any() else 0.0, 1e-9) / 200
+    qy = max(float(np.ptp(r[ok])) if ok.any() else 0.0, 1e-9) / 200
+    groups: dict[tuple[int, int], tuple[float, float, list[str]]] = {}
+    for lab, x, y, good in zip(labels, c, r, ok, strict=True):
+        if good:
+            groups.setdefault((round(x / qx), round(y / qy)), (x, y, []))[2].append(lab)
+    for x, y, labs in groups.values():
+        ax.annotate("\n".join(labs), (x, y), textcoords="offset points", xytext=(5, 4),
+                    fontsize=7, va="bottom")
     if best is not None:
         ax.scatter([c[best]], [r[best]], s=220, facecolors="none", edgecolors="k", lw=1.5,
                    label=f"chosen {labels[best]}", zorder=4)
