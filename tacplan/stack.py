@@ -235,8 +235,11 @@ class GlobalLayer:
         lc = self.config.layered
         step = lc.goal_ahead_m
         k = max(self._checkpoint, math.floor(s_route_m / step) + 1)
-        while math.hypot(*np.subtract(self.route.point_at(k * step), (x_m, y_m))) < \
-                lc.goal_reach_m:
+        # an open route ends: its last checkpoint is the end (never loop past it)
+        k_last = math.inf if self.route.closed else math.ceil(self.route.length_m / step)
+        k = min(k, k_last)
+        while k < k_last and math.hypot(*np.subtract(self.route.point_at(k * step),
+                                                     (x_m, y_m))) < lc.goal_reach_m:
             k += 1
         self._checkpoint = k
         return self.route.point_at(k * step)

@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "tacplan.cli.logs_cmd",
     "tacplan.cli.run_cmd",
     "tacplan.cli.replan_cmd",
+    "tacplan.cli.compare_cmd",
 ]
 
 

@@ -92,7 +92,7 @@ def _compare(args: argparse.Namespace) -> int:
     spec.check()
     out = Path(args.out) if args.out else cmp_mod.default_out_dir(spec)
     res = cmp_mod.run_compare(spec, cfg, _progress(not args.json and sys.stderr.isatty()))
-    from tacplan.plot_compare import draw_compare
+    from tacplan.plot import draw_compare
 
     png = out / "compare.png"
     tost = None if res.tost is None else cmp_mod.json_ready(
@@ -149,7 +149,7 @@ def _tune(args: argparse.Namespace) -> int:
     spec.check(cfg)
     out = Path(args.out) if args.out else tune_mod.default_out_dir(spec)
     res = tune_mod.run_tune(spec, cfg, _progress(not args.json and sys.stderr.isatty()))
-    from tacplan.plot_compare import draw_pareto
+    from tacplan.plot import draw_pareto
 
     png = out / "pareto.png"
     s = res.settings
