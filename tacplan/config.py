@@ -151,6 +151,8 @@ class PolicyConfig:
     lambda_g: float = _f(_non_negative, "route term weight: λ_g·|wrap(θ − θ_ref)|/π")
     mem_norm: str = _f(_choice("saturate", "raw"), "J_mem → J_mem/(J_mem + j_mem_half) or raw")
     j_mem_half: float = _f(_positive, "J_mem (memory·m) at which the saturated term is 1/2")
+    mem_strip_width_m: float = _f(_non_negative, "M3 integrates memory over a strip this wide "
+                                  "along the ray (body width); 0: the paper's line integral")
     omega_gain_per_s: float = _f(_positive, "ω = gain · heading error, clamped")
     v_zero_heading_deg: float = _f(lambda v: None if 0 < v <= 180 else "must be in (0, 180]",
                                    "heading error at which forward speed reaches 0")

@@ -11,6 +11,16 @@ the argmin. One implementation, parametrised by which terms are on:
 each plus the route term ``λ_g·|wrap(θ − θ_ref)|/π ∈ [0, λ_g]`` (DESIGN.md; absent when
 ``λ_g = 0`` or there is no θ_ref, which is then the paper's cost exactly).
 
+**Memory over the body's strip.** The paper integrates M along the ray, a line from the body
+centre; memory sits on touched cells, which are also OCCUPIED, so a ray through memory is
+already cut short by d_free there and the line integral only adds cost to rays that lose
+anyway. The body (``[robot] width_m``) sweeps a strip, and §5 credits M3 with discouraging
+revisits of contacted regions: with ``[policy] mem_strip_width_m = w > 0`` (e.g. the body
+width, 0.28 m) M3's ``J_mem`` is ``RayEval.j_mem_strip``, the ray integral of
+``M ∗ disk(w/2)`` — the memory the body would brush along the ray. ``w = 0`` (the default) is
+the paper's line integral exactly (``RayEval.j_mem``); so is a ``RayEval`` that carries no
+strip integral. M1 and M2 do not read memory.
+
 **Memory normalisation.** The ray integral ``J_mem = ∫_ray M_t dx`` (memory units × m) is
 unbounded in practice: under constant contact a cell tends to α/ρ (≈ 1200 α at 83 Hz with a
 10 s half-life), which would drown every other term. With ``mem_norm = "saturate"`` (default)
@@ -123,8 +133,11 @@ def route_term(headings_rad: np.ndarray, theta_ref_rad: float) -> np.ndarray:
 
 def reactive_costs(rays: RayEval, theta_ref_rad: float | None, *, lambda_tau: float | None,
                    lambda_m: float | None, lambda_g: float, mem_norm: str, j_mem_half: float,
-                   d_min_m: float) -> np.ndarray:
+                   d_min_m: float, mem_strip: bool = False) -> np.ndarray:
     """Per-ray cost of M1/M2/M3 (module docstring); a term is off when its λ is None.
+
+    ``mem_strip`` takes the memory term from ``rays.j_mem_strip`` (when present) instead of
+    the paper's line integral ``rays.j_mem``.
 
     ``d_free`` below ``d_min_m`` (or NaN) is taken as ``d_min_m`` (the ray step: never 1/0);
     a non-finite τ̂ counts as 1 (hardest) and a non-finite or negative J_mem as saturated,
@@ -137,7 +150,7 @@ def reactive_costs(rays: RayEval, theta_ref_rad: float | None, *, lambda_tau: fl
         tau = rays.terrain.tau
         cost = cost + lambda_tau * np.where(np.isfinite(tau), tau, 1.0)
     if lambda_m is not None:
-        jm = rays.j_mem
+        jm = rays.j_mem_strip if mem_strip and rays.j_mem_strip is not None else rays.j_mem
         ok = np.isfinite(jm) & (jm >= 0)
         if mem_norm == "saturate":
             jm = np.where(ok, jm, 0.0)
@@ -187,7 +200,8 @@ class ContactTimer:
 class ReactivePolicy:
     """M1 / M2 / M3 on a :class:`~tacplan.maps.world.WorldModel` (module docstring).
 
-    ``terrain`` switches the λ_τ τ̂ term on (M2, M3), ``memory`` the λ_m J̃_mem term (M3).
+    ``terrain`` switches the λ_τ τ̂ term on (M2, M3), ``memory`` the λ_m J̃_mem term (M3),
+    over the body-wide strip when ``[policy] mem_strip_width_m > 0``.
     """
 
     def __init__(self, config: Config, world: WorldModel, *, terrain: bool, memory: bool,
@@ -201,6 +215,7 @@ class ReactivePolicy:
         self._lambda_g = p.lambda_g
         self._mem_norm = p.mem_norm
         self._j_half = p.j_mem_half
+        self._mem_strip = memory and p.mem_strip_width_m > 0
         self._d_min = world.rays.step_m
         self._half_bin = half_bin(world.rays.rel_headings)
         self.shaper = CommandShaper.from_config(config)
@@ -211,7 +226,7 @@ class ReactivePolicy:
         return reactive_costs(rays, theta_ref_rad, lambda_tau=self._lambda_tau,
                               lambda_m=self._lambda_m, lambda_g=self._lambda_g,
                               mem_norm=self._mem_norm, j_mem_half=self._j_half,
-                              d_min_m=self._d_min)
+                              d_min_m=self._d_min, mem_strip=self._mem_strip)
 
     def decide(self, inp: PolicyInput) -> Decision:
         """argmin of the cost over the rays, shaped into a command (raises InputError)."""

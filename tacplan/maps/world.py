@@ -4,7 +4,9 @@ One :class:`WorldModel` lives in the odometry frame. Each tactile sample is one 
 memory (paper §4.3); a sample whose FSR reading reaches ``terrain.contact_force_n`` is a
 contact at the tentacle tip (:mod:`tacplan.maps.kinematics`). Per sample:
 
-1. the memory decays by ``2^(−dt/T½)`` and gains α at the contact cell;
+1. the memory decays by ``2^(−dt/T½)`` and gains α at the contact cell (and, with
+   ``[policy] mem_strip_width_m > 0``, at every cell of the strip field within half that
+   width of it: :mod:`tacplan.maps.memory`);
 2. the contact cell's occupancy rises by ``l_hit``;
 3. while the tip touches nothing, once the joint has turned by one cell at the tip
    (``resolution / arm_length`` rad) since the last contact-free sample swept from, the
@@ -46,7 +48,10 @@ class RayEval:
 
     ``headings_rad`` world frame; ``rel_headings_rad`` body frame; ``d_free_m`` the free
     distance (≥ one step, ≤ horizon); ``confirmed_free_m`` the touch-confirmed free distance
-    (no optimism); ``j_mem`` the ray integral of M (memory units × m); ``terrain`` τ̂.
+    (no optimism); ``j_mem`` the ray integral of M (memory units × m); ``terrain`` τ̂;
+    ``j_mem_strip`` the ray integral of the strip field ``B = M ∗ disk`` (the memory over the
+    body-wide strip along the ray, same units and sampling as ``j_mem``), None when
+    ``[policy] mem_strip_width_m = 0``.
     """
 
     headings_rad: np.ndarray
@@ -55,6 +60,7 @@ class RayEval:
     confirmed_free_m: np.ndarray
     j_mem: np.ndarray
     terrain: TerrainEval
+    j_mem_strip: np.ndarray | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,7 +78,9 @@ class WorldModel:
         self.config = config
         self.geometry = geometry
         self.occupancy = Occupancy(geometry.shape, config.occupancy)
-        self.memory = TactileMemory(geometry.shape, config.memory, t_s=t_s)
+        self.memory = TactileMemory(
+            geometry.shape, config.memory, t_s=t_s,
+            strip_radius_cells=0.5 * config.policy.mem_strip_width_m / geometry.resolution_m)
         self.terrain = TerrainProxy(config.terrain, config.robot.tick_hz)
         self.kinematics = TentacleKinematics(config.tentacle)
         self.rays = RaySet(candidate_headings(config.rays.count,
@@ -230,7 +238,10 @@ class WorldModel:
         the first blocked and ``i`` the first unknown sample index (0-based; n if none):
         ``confirmed = min(i, j)·h``, ``d_free = clip(min((j+1)·h, i·h + optimism), h,
         horizon)`` and ``J_mem = h·Σ_k M(s_k)`` (paper §4.3, the rectangle rule at the grid
-        resolution).
+        resolution). With the strip field on, ``J_mem_strip = h·Σ_k B(s_k)``, ``B(c)`` the sum
+        of M over the cells within ``mem_strip_width_m / 2`` of ``c``: every remembered cell
+        the body's disk covers as it slides along the ray, weighted by how many samples it
+        covers it for (≈ its chord across the strip: up to ``mem_strip_width_m`` per cell).
         """
         rays = self.rays
         idx = rays.sample_cells(pose, self.geometry)  # off-grid samples hit the sentinel
@@ -247,8 +258,11 @@ class WorldModel:
         d_free = np.clip(np.minimum((j + 1) * h, i * h + self.config.rays.optimism_m), h,
                          rays.horizon_m)
         confirmed = np.minimum(i, j) * h
-        j_mem = np.take(self.memory.padded_flat, idx).sum(axis=1) * (h * self.memory.scale)
+        mem = self.memory
+        j_mem = np.take(mem.padded_flat, idx).sum(axis=1) * (h * mem.scale)
+        j_strip = (np.take(mem.strip_padded_flat, idx).sum(axis=1) * (h * mem.scale)
+                   if mem.has_strip else None)
         headings = rays.headings(pose)
         terrain = self.terrain.evaluate(self._last_t_s if t_s is None else t_s, pose.x_m,
                                         pose.y_m, headings, rays.bin_width_rad)
-        return RayEval(headings, rays.rel_headings, d_free, confirmed, j_mem, terrain)
+        return RayEval(headings, rays.rel_headings, d_free, confirmed, j_mem, terrain, j_strip)

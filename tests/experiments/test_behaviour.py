@@ -21,6 +21,7 @@ LIGHTING_SEEDS = (0, 1)                   # tactile trajectories across the thre
 TACTILE = ("m1", "m2", "m3", "tvfh")
 CBV_SEEDS = tuple(range(6))               # CB-V Indoor vs Dark
 REVERSAL_COURSE, REVERSAL_LAPS, REVERSAL_SEEDS = "figure8-ramps", 1, tuple(range(10))
+STRIP_M = 0.28                            # "m3-strip": M3 with J_mem over the body's strip
 TIMING_KEYS = ("latency_ms", "cpu_share")
 
 Key = tuple[str, str, str, int, int]  # course, policy, lighting, seed, laps
@@ -29,7 +30,10 @@ Key = tuple[str, str, str, int, int]  # course, policy, lighting, seed, laps
 def _run(key: Key) -> dict[str, Any]:
     """One trial → what the tests compare (picklable)."""
     course, policy, lighting, seed, laps = key
-    r = run_trial(TrialSpecIn(course, policy, lighting, seed, laps, None), DEFAULT)
+    cfg = DEFAULT
+    if policy == "m3-strip":
+        policy, cfg = "m3", DEFAULT.replace("policy", mem_strip_width_m=STRIP_M)
+    r = run_trial(TrialSpecIn(course, policy, lighting, seed, laps, None), cfg)
     return {"summary": r.metrics.to_json_dict(), "end": r.end, "true_xy": r.true_xy}
 
 
@@ -38,7 +42,7 @@ def _keys() -> list[Key]:
     keys += [("figure8", p, light, s, 1) for p in TACTILE for light in LIGHTING
              for s in LIGHTING_SEEDS]
     keys += [("figure8", "cbv", light, s, 1) for light in ("indoor", "dark") for s in CBV_SEEDS]
-    keys += [(REVERSAL_COURSE, p, "dark", s, REVERSAL_LAPS) for p in ("m1", "m3")
+    keys += [(REVERSAL_COURSE, p, "dark", s, REVERSAL_LAPS) for p in ("m1", "m3", "m3-strip")
              for s in REVERSAL_SEEDS]
     return list(dict.fromkeys(keys))
 
@@ -84,11 +88,15 @@ def test_cbv_drops_in_dark(trials):
     "touch-occupied cells, so a ray that integrates memory is already cut short by d_free "
     "there and is never M2's argmin; M3 drives M2's trajectory for any lambda_m, j_mem_half "
     "and half-life, and the persistent occupancy grid already gives M1 the memory the "
-    "paper's M1 lacked (figures in the behaviour study report)"))
-def test_m1_reverses_more_than_m3(trials):
+    "paper's M1 lacked (figures in the behaviour study report). M3 over the body's strip "
+    "(mem_strip_width_m = 0.28) does change decisions (dogleg 10/10 vs 7/10 successes) "
+    "but not reversals: 14 vs M1's 11 over these seeds, every trial ending in a body "
+    "collision at ~2.5 m (figures in the strip-memory report)"))
+@pytest.mark.parametrize("m3", ["m3", "m3-strip"])
+def test_m1_reverses_more_than_m3(trials, m3):
     rev = {p: sum(trials[REVERSAL_COURSE, p, "dark", s, REVERSAL_LAPS]["summary"]
-                  ["heading_reversals"] for s in REVERSAL_SEEDS) for p in ("m1", "m3")}
-    assert rev["m1"] > rev["m3"], rev
+                  ["heading_reversals"] for s in REVERSAL_SEEDS) for p in ("m1", m3)}
+    assert rev["m1"] > rev[m3], rev
 
 
 def test_same_seed_gives_the_same_summary(trials):
