@@ -1,0 +1,272 @@
+"""The campaign statistics against statsmodels/scipy references and hand-computed cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as sps
+from statsmodels.stats.multitest import multipletests
+from statsmodels.stats.proportion import proportion_confint
+from statsmodels.stats.weightstats import ttost_ind
+
+from tacplan.experiments import stats as S
+
+
+def frame(ys: dict[tuple[str, str], list[float]], **cols) -> pd.DataFrame:
+    """Rows from ``{(algorithm, lighting): [y per replicate]}``."""
+    rows = []
+    for (alg, light), v in ys.items():
+        for r, y in enumerate(v):
+            rows.append({"algorithm": alg, "lighting": light, "course": "c", "replicate": r,
+                         "status": "ok", "success": True, "rate_of_advance_mps": y,
+                         **{k: f(alg, light, r) for k, f in cols.items()}})
+    return pd.DataFrame(rows)
+
+
+def synthetic(rng, subjects=6, algs=("m1", "m3", "cbv"), tiers=("indoor", "dark"),
+              effect=0.02) -> pd.DataFrame:
+    ys = {}
+    subj = rng.normal(0, 0.005, subjects)
+    for a in algs:
+        for t in tiers:
+            ys[(a, t)] = list(0.25 + effect * (a == "cbv") - 0.01 * (t == "dark") + subj
+                              + rng.normal(0, 0.01, subjects))
+    return frame(ys)
+
+
+# ----------------------------------------------------------------------------- ANOVA
+
+
+def _rm_ss_by_hand(y: np.ndarray) -> dict[str, tuple[float, float, float, float]]:
+    """Two-way RM ANOVA of y[s, a, b] by the textbook sums of squares: effect →
+    (F, df1, df2, SS_effect / (SS_effect + SS_error))."""
+    n, p, q = y.shape
+    g = y.mean()
+    ma, mb, ms = y.mean(axis=(0, 2)), y.mean(axis=(0, 1)), y.mean(axis=(1, 2))
+    mab, mas, mbs = y.mean(axis=0), y.mean(axis=2), y.mean(axis=1)
+    ss_a = n * q * ((ma - g) ** 2).sum()
+    ss_b = n * p * ((mb - g) ** 2).sum()
+    ss_ab = n * ((mab - ma[:, None] - mb[None, :] + g) ** 2).sum()
+    ss_as = q * ((mas - ms[:, None] - ma[None, :] + g) ** 2).sum()
+    ss_bs = p * ((mbs - ms[:, None] - mb[None, :] + g) ** 2).sum()
+    resid = (y - mab[None] - mas[:, :, None] - mbs[:, None, :] + ma[None, :, None]
+             + mb[None, None, :] + ms[:, None, None] - g)
+    ss_abs = (resid ** 2).sum()
+    out = {}
+    for name, ss, sse, d1, d2 in (("A", ss_a, ss_as, p - 1, (p - 1) * (n - 1)),
+                                  ("B", ss_b, ss_bs, q - 1, (q - 1) * (n - 1)),
+                                  ("AB", ss_ab, ss_abs, (p - 1) * (q - 1),
+                                   (p - 1) * (q - 1) * (n - 1))):
+        out[name] = ((ss / d1) / (sse / d2), d1, d2, ss / (ss + sse))
+    return out
+
+
+def test_rm_anova_balanced_matches_sums_of_squares_by_hand():
+    rng = np.random.default_rng(4)
+    df = synthetic(rng)
+    an = S.rm_anova(df)
+    assert an.method == "AnovaRM" and an.subjects == 6 and an.n == 36
+    algs, tiers = sorted(set(df.algorithm)), sorted(set(df.lighting))
+    y = np.zeros((6, 3, 2))
+    for r in df.itertuples():
+        y[r.replicate, algs.index(r.algorithm), tiers.index(r.lighting)] = \
+            r.rate_of_advance_mps
+    ref = _rm_ss_by_hand(y)
+    terms = {t.effect: t for t in an.terms}
+    for name, eff in (("A", "algorithm"), ("B", "lighting"), ("AB", "algorithm:lighting")):
+        f, d1, d2, eta = ref[name]
+        t = terms[eff]
+        assert t.f == pytest.approx(f, rel=1e-9)
+        assert (t.df_num, t.df_den) == (d1, d2)
+        assert t.p == pytest.approx(sps.f.sf(f, d1, d2), rel=1e-9)
+        assert t.partial_eta_sq == pytest.approx(eta, rel=1e-9)
+    assert terms["algorithm"].p < 0.01  # the planted CB-V effect
+
+
+def test_rm_anova_one_factor_two_levels_is_the_paired_t_test_hand_case():
+    # y(m1) = 1, 2, 3; y(m3) = 2, 4, 3: d = 1, 2, 0, d̄ = 1, s_d = 1, t = √3, F = t² = 3,
+    # p = 2(1 − T₂(√3)) = 1 − √3/√5 = 0.225403, η²_p = 3/(3 + 2) = 0.6
+    df = frame({("m1", "dark"): [1.0, 2.0, 3.0], ("m3", "dark"): [2.0, 4.0, 3.0]})
+    an = S.rm_anova(df)
+    (t,) = an.terms
+    assert an.factors == ("algorithm",) and t.effect == "algorithm"
+    assert t.f == pytest.approx(3.0) and (t.df_num, t.df_den) == (1, 2)
+    assert t.p == pytest.approx(1 - math.sqrt(3 / 5), abs=1e-9)
+    assert t.partial_eta_sq == pytest.approx(0.6)
+    assert t.p == pytest.approx(sps.ttest_rel([2.0, 4.0, 3.0], [1.0, 2.0, 3.0]).pvalue)
+
+
+@pytest.mark.filterwarnings("ignore::statsmodels.tools.sm_exceptions.ConvergenceWarning")
+def test_rm_anova_unbalanced_uses_the_mixed_model_with_wald_tests():
+    import statsmodels.formula.api as smf
+
+    rng = np.random.default_rng(5)
+    df = synthetic(rng, subjects=8, effect=0.03)
+    df = df.drop(index=[0, 9, 20]).reset_index(drop=True)  # unbalanced
+    assert not S.is_balanced(S._design_frame(df, "rate_of_advance_mps",
+                                             ("algorithm", "lighting")),
+                             ("algorithm", "lighting"))
+    an = S.rm_anova(df)
+    assert an.method == "MixedLM" and an.n == len(df)
+    terms = {t.effect: t for t in an.terms}
+    assert set(terms) == {"algorithm", "lighting", "algorithm:lighting"}
+    assert terms["algorithm"].df_num == 2 and terms["algorithm:lighting"].df_num == 2
+    assert terms["algorithm"].p < 1e-6 and terms["lighting"].p < 0.05
+    assert terms["algorithm:lighting"].p > 0.01
+    # reference: statsmodels' own Wald test of the same restriction
+    d = df.assign(subject=df.course + "/" + df.replicate.astype(str))
+    res = smf.mixedlm("rate_of_advance_mps ~ C(algorithm, Sum) * C(lighting, Sum)", d,
+                      groups=d["subject"]).fit(reml=True)
+    names = list(res.params.index)
+    r = np.zeros((2, len(names)))
+    for i, n in enumerate(k for k in names if k.startswith("C(algorithm") and ":" not in k):
+        r[i, names.index(n)] = 1.0
+    w = res.wald_test(r, scalar=True, use_f=False)
+    assert terms["algorithm"].f * 2 == pytest.approx(float(w.statistic), rel=1e-6)
+    assert terms["algorithm"].p == pytest.approx(float(w.pvalue), rel=1e-6)
+    with pytest.raises(ValueError, match="balanced"):
+        S.rm_anova(df, method="anovarm")
+
+
+def test_rm_anova_drops_failed_rows_and_refuses_too_little():
+    rng = np.random.default_rng(6)
+    df = synthetic(rng, subjects=4)
+    df.loc[3, "status"] = "failed"
+    assert S.rm_anova(df).method == "MixedLM"
+    with pytest.raises(ValueError, match="two levels"):
+        S.rm_anova(frame({("m1", "dark"): [1.0, 2.0]}))
+    with pytest.raises(ValueError, match="subjects"):
+        S.rm_anova(frame({("m1", "dark"): [1.0], ("m3", "dark"): [2.0]}))
+
+
+# ----------------------------------------------------------------------------- TOST
+
+
+def test_tost_ind_matches_statsmodels_and_welch_interval():
+    rng = np.random.default_rng(7)
+    for na, nb in ((5, 5), (30, 60), (12, 7)):
+        a = rng.normal(0.24, 0.02, na)
+        b = rng.normal(0.25, 0.03, nb)
+        t = S.tost_ind(a, b, 0.08)
+        delta = 0.08 * b.mean()
+        p, (_, p_low, _), (_, p_upp, _) = ttost_ind(a, b, -delta, delta, usevar="unequal")
+        assert (t.low, t.upp) == pytest.approx((-delta, delta))
+        assert (t.p_low, t.p_upp, t.p) == pytest.approx((p_low, p_upp, p), rel=1e-10)
+        lo, hi = sps.ttest_ind(a, b, equal_var=False).confidence_interval(0.90)
+        assert (t.ci_lo, t.ci_hi) == pytest.approx((lo, hi), rel=1e-10)
+        # equivalent ⇔ the 90 % interval lies inside the bounds
+        assert t.equivalent == (t.low < t.ci_lo and t.ci_hi < t.upp)
+        assert (t.n_a, t.n_b) == (na, nb)
+
+
+def test_tost_ind_hand_case():
+    # a = 2, 4, 6 (mean 4, s² 4); b = 1, 2, 3 (mean 2, s² 1); d̄ = 2;
+    # se = √(4/3 + 1/3) = 1.290994; ν = (5/3)² / ((4/3)²/2 + (1/3)²/2) = 2.941176;
+    # absolute bound 3: p_upp = T_ν((2 − 3)/se), p_low = 1 − T_ν((2 + 3)/se)
+    t = S.tost_ind([2.0, 4.0, 6.0], [1.0, 2.0, 3.0], 3.0, relative=False)
+    se, nu = math.sqrt(5 / 3), (5 / 3) ** 2 / ((4 / 3) ** 2 / 2 + (1 / 3) ** 2 / 2)
+    assert nu == pytest.approx(2.941176, abs=1e-6)
+    assert t.p_upp == pytest.approx(sps.t.cdf(-1 / se, nu), rel=1e-9)
+    assert t.p_low == pytest.approx(sps.t.sf(5 / se, nu), rel=1e-9)
+    assert t.diff == 2.0 and not t.equivalent
+    half = sps.t.ppf(0.95, nu) * se
+    assert (t.ci_lo, t.ci_hi) == pytest.approx((2 - half, 2 + half))
+    # relative bound: δ = 1.5 · mean(b) = 3, the same test
+    r = S.tost_ind([2.0, 4.0, 6.0], [1.0, 2.0, 3.0], 1.5)
+    assert (r.low, r.upp, r.p) == pytest.approx((t.low, t.upp, t.p))
+
+
+def test_tost_ind_errors_and_degenerate():
+    with pytest.raises(ValueError, match=">= 2 values"):
+        S.tost_ind([1.0], [1.0, 2.0], 0.05)
+    with pytest.raises(ValueError, match="bound"):
+        S.tost_ind([1.0, 2.0], [1.0, 2.0], 0.0)
+    with pytest.raises(ValueError, match="reference mean"):
+        S.tost_ind([1.0, 2.0], [-1.0, -2.0], 0.05)
+    same = S.tost_ind([1.0, 1.0], [1.0, 1.0], 0.05)
+    assert same.equivalent and same.p == 0.0
+
+
+def test_paper_tost_uses_the_paper_bounds():
+    rng = np.random.default_rng(8)
+    ys = {(a, t): list(rng.normal(0.25 if a == "cbv" else 0.24, 0.01, 10))
+          for a in ("m3", "cbv") for t in ("indoor", "outdoor", "dark")}
+    df = frame(ys, cpu_share=lambda a, t, r: 0.30 + 0.001 * r + (0.005 if a == "m3" else 0),
+               wall_time_s=lambda a, t, r: 40.0 + 0.1 * r)
+    doc = S.paper_tost(df)
+    tests = {t["label"].split(" ", 3)[-1]: t for t in doc["tests"]}
+    assert not doc["errors"]
+    for tier, rel in (("indoor", 0.05), ("outdoor", 0.08), ("dark", 0.08)):
+        t = tests[f"rate_of_advance {tier}"]
+        assert t["relative"] and t["bound"] == rel
+        assert t["upp"] == pytest.approx(rel * np.mean(ys[("cbv", tier)]))
+    c = tests["cpu_share all"]
+    assert not c["relative"] and (c["low"], c["upp"]) == (-0.02, 0.02)
+    assert c["n_a"] == 30 and c["equivalent"]  # 0.5 pp apart, ±2 pp bounds
+    w = tests["wall_time dark"]
+    assert w["upp"] == pytest.approx(0.05 * (40.0 + 0.45)) and w["equivalent"]
+    few = S.paper_tost(frame({("m3", "dark"): [0.2], ("cbv", "dark"): [0.2, 0.3]}))
+    assert few["errors"] and not [t for t in few["tests"] if "rate" in t["label"]]
+
+
+# ----------------------------------------------------------------------------- success
+
+
+def test_success_table_wilson_and_failed_rows():
+    df = frame({("m3", "dark"): [0.2] * 10, ("cbv", "dark"): [0.2] * 4})
+    df["success"] = [True] * 8 + [False] * 2 + ["true", "false", "True", True]
+    df.loc[13, "status"] = "failed"
+    tab = {(r["algorithm"], r["lighting"]): r for r in S.success_table(df)}
+    m3 = tab[("m3", "dark")]
+    # hand case 8/10 (test_compare): [0.490162, 0.943318]
+    assert (m3["k"], m3["n"], m3["failed"]) == (8, 10, 0)
+    assert (m3["lo"], m3["hi"]) == pytest.approx((0.490162, 0.943318), abs=1e-6)
+    cbv = tab[("cbv", "dark")]
+    assert (cbv["k"], cbv["n"], cbv["failed"]) == (2, 3, 1)
+    lo, hi = proportion_confint(2, 3, method="wilson")
+    assert (cbv["lo"], cbv["hi"]) == pytest.approx((lo, hi))
+
+
+# ----------------------------------------------------------------------------- contrasts
+
+
+def test_holm_hand_case_and_statsmodels():
+    # sorted 0.01, 0.03, 0.04 → 3·0.01 = 0.03, 2·0.03 = 0.06, max(0.06, 1·0.04) = 0.06
+    assert S.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    p = np.random.default_rng(9).uniform(0, 0.2, 15)
+    assert S.holm(p) == pytest.approx(multipletests(p, method="holm")[1])
+    got = S.holm([0.02, math.nan, 0.5])
+    assert math.isnan(got[1]) and got[0] == pytest.approx(0.04)
+
+
+def test_pairwise_contrasts_welch_with_holm_per_tier():
+    rng = np.random.default_rng(10)
+    df = synthetic(rng, subjects=8, effect=0.03)
+    out = S.pairwise_contrasts(df)
+    assert len(out) == 6  # 3 pairs × 2 tiers
+    for tier in ("indoor", "dark"):
+        fam = [c for c in out if c["lighting"] == tier]
+        refs = []
+        for c in fam:
+            a = df[(df.lighting == tier) & (df.algorithm == c["a"])].rate_of_advance_mps
+            b = df[(df.lighting == tier) & (df.algorithm == c["b"])].rate_of_advance_mps
+            r = sps.ttest_ind(a, b, equal_var=False)
+            assert c["t"] == pytest.approx(r.statistic) and c["p"] == pytest.approx(r.pvalue)
+            refs.append(r.pvalue)
+        holm = multipletests(refs, method="holm")[1]
+        assert [c["p_holm"] for c in fam] == pytest.approx(list(holm))
+        cbv = [c for c in fam if "cbv" in (c["a"], c["b"])]
+        assert all(c["reject"] for c in cbv)
+
+
+def test_analyse_reports_what_it_cannot_compute():
+    rng = np.random.default_rng(11)
+    doc = S.analyse(synthetic(rng))
+    assert doc["anova_rate_of_advance"]["method"] == "AnovaRM"
+    assert doc["tost_m3_cbv"]["tests"] and len(doc["success"]) == 6
+    assert "anova" in S.summary_text(doc).lower() or "AnovaRM" in S.summary_text(doc)
+    tiny = S.analyse(frame({("m1", "dark"): [0.2]}))
+    assert "anova_rate_of_advance" in tiny["errors"] and "tost_m3_cbv" in tiny["errors"]
