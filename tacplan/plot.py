@@ -138,17 +138,28 @@ def draw_trial(result, path: str | Path) -> None:
     if len(cmap.contacts):
         a.plot(cmap.contacts[:, 1], cmap.contacts[:, 2], "x", ms=3, color="#9467bd",
                label="contacts (odom frame)")
-    a.legend(loc="upper right", fontsize=7)
+    a.legend(loc="best", fontsize=7)
     m = result.metrics
     s = result.spec
     a.set_title(f"{s.policy} · {s.lighting} · seed {s.seed}: {'success' if m.success else 'fail'}"
                 f", {m.repetitions} rep, {m.rate_of_advance_mps:.3f} m/s", fontsize=9)
-    draw_memory(b, cmap, fig)
-    st = cmap.state()
-    x0, y0, x1, y1 = cmap.geometry.bounds
-    b.contour(np.linspace(x0, x1, st.shape[1]), np.linspace(y0, y1, st.shape[0]),
-              (st == 1).astype(float), levels=[0.5], colors="#1f77b4", linewidths=0.6)
-    b.set_title("final memory (colour) and occupied cells (blue outline)", fontsize=9)
+    # what the robot learned (odometry frame), cropped to the course: touch-confirmed
+    # free (white), unknown (grey), occupied (black), memory on top; walls for reference
+    draw_state(b, cmap)
+    m = np.ma.masked_less_equal(cmap.memory, 1e-6)
+    if m.count():
+        im = b.imshow(m, origin="lower", extent=_extent(cmap), cmap="inferno_r",
+                      interpolation="nearest", alpha=0.9)
+        fig.colorbar(im, ax=b, shrink=0.6, label="memory M")
+    for w in result.course.walls:
+        b.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], "-", color="#1f77b4", lw=0.6,
+               alpha=0.5)
+    x0, y0, x1, y1 = result.course.bounds
+    b.set_xlim(x0 - 0.3, x1 + 0.3)
+    b.set_ylim(y0 - 0.3, y1 + 0.3)
+    c = cmap.counts()
+    b.set_title(f"learned map: {c['free']} free, {c['occupied']} occupied cells; "
+                f"{len(cmap.contacts)} contacts", fontsize=9)
     save_figure(fig, path)
 
 
