@@ -7,12 +7,15 @@ columns. Only ``status == "ok"`` rows with a finite outcome enter a test. α = 0
 - **Two-way repeated-measures ANOVA** Algorithm × Lighting (:func:`rm_anova`) on rate of
   advance; the *subject* is the replicate (``course/replicate``: replicate ``r`` of every cell
   shares the simulator seed). Balanced data (every subject in every cell, once) →
-  ``statsmodels.stats.anova.AnovaRM`` (no sphericity correction); partial
+  ``statsmodels.stats.anova.AnovaRM``; partial
   ``η²_p = F·df₁ / (F·df₁ + df₂)`` (exactly ``SS_effect / (SS_effect + SS_error)`` of the
-  effect's own error stratum). Unbalanced → a linear mixed model
-  ``y ~ C(algorithm, Sum) * C(lighting, Sum) + (1 | subject)`` (``MixedLM``, REML) with a
-  Wald test per term: ``W = b_Tᵀ V_T⁻¹ b_T``, ``df₁ = |T|``, ``p = 1 − F_{χ²,df₁}(W)``,
-  ``F = W/df₁``; ``η²_p`` from the same identity with ``df₂ = n − p`` (approximate).
+  effect's own error stratum); with the Greenhouse–Geisser correction by hand
+  (:func:`gg_epsilon`: ``ε = (tr S)² / (df₁ · tr S²)``, ``S`` the covariance over subjects of
+  the effect's orthonormal contrasts; ``p_gg`` from ``F(ε·df₁, ε·df₂)``). Unbalanced → a
+  linear mixed model ``y ~ C(algorithm, Sum) * C(lighting, Sum) + (1 | subject)``
+  (``MixedLM``, REML) with a Wald test per term: ``W = b_Tᵀ V_T⁻¹ b_T``, ``df₁ = |T|``,
+  ``p = 1 − F_{χ²,df₁}(W)``, ``F = W/df₁``; ``η²_p`` from the same identity with
+  ``df₂ = n − p`` (approximate).
 - **TOST equivalence of independent samples** (:func:`tost_ind`, Welch,
   ``statsmodels.stats.weightstats.ttost_ind(usevar="unequal")``): ``a − b`` against
   ``(−δ, +δ)``; ``δ`` relative to ``mean(b)`` or absolute; the ``1 − 2α`` Welch interval
@@ -85,7 +88,8 @@ def ok_rows(df: pd.DataFrame, metric: str | None = None) -> pd.DataFrame:
 
 @dataclass(frozen=True, slots=True)
 class AnovaTerm:
-    """One effect: F (Wald F for the mixed model), its degrees of freedom, p and partial η²."""
+    """One effect: F (Wald F for the mixed model), its degrees of freedom, p and partial η²;
+    for AnovaRM also the Greenhouse–Geisser ``ε`` and the corrected ``p_gg`` (NaN else)."""
 
     effect: str
     f: float
@@ -93,6 +97,8 @@ class AnovaTerm:
     df_den: float
     p: float
     partial_eta_sq: float
+    gg_epsilon: float = math.nan
+    p_gg: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,14 +137,27 @@ def is_balanced(d: pd.DataFrame, factors: Sequence[str]) -> bool:
     return bool((per == 1).all() and len(per) == subj * cells)
 
 
+def complete_subjects(d: pd.DataFrame, factors: Sequence[str]) -> pd.DataFrame:
+    """The rows of the subjects observed exactly once in every cell of ``factors``."""
+    cells = d.groupby(list(factors)).ngroups
+    per = d.groupby(["subject", *factors]).size()
+    ok = per[per == 1].groupby(level="subject").size()
+    keep = set(ok[ok == cells].index)
+    return d[d["subject"].isin(keep)]
+
+
 def rm_anova(df: pd.DataFrame, depvar: str = "rate_of_advance_mps",
              factors: Sequence[str] = ("algorithm", "lighting"),
-             method: str = "auto") -> Anova:
+             method: str = "auto", complete_only: bool = False) -> Anova:
     """Repeated-measures ANOVA of ``depvar`` over ``factors`` (module docstring).
     ``method``: ``"auto"`` (AnovaRM when balanced, else MixedLM), ``"anovarm"`` or
-    ``"mixedlm"``. Factors with one level are dropped. Raises ValueError with fewer than two
-    subjects or no factor with two levels, or ``"anovarm"`` on unbalanced data."""
+    ``"mixedlm"``. ``complete_only``: keep only the subjects seen once in every cell (the
+    balanced core of an unbalanced design, e.g. replicates 0–29 of ``paper``). Factors with
+    one level are dropped. Raises ValueError with fewer than two subjects or no factor with
+    two levels, or ``"anovarm"`` on unbalanced data."""
     d = _design_frame(df, depvar, factors)
+    if complete_only:
+        d = complete_subjects(d, [f for f in factors if d[f].nunique() >= 2])
     facs = tuple(f for f in factors if d[f].nunique() >= 2)
     if not facs:
         raise ValueError(f"rm_anova: no factor of {list(factors)} has two levels")
@@ -157,17 +176,56 @@ def rm_anova(df: pd.DataFrame, depvar: str = "rate_of_advance_mps",
     raise ValueError(f"rm_anova: method {method!r}: must be auto, anovarm or mixedlm")
 
 
+def helmert(k: int) -> np.ndarray:
+    """``(k−1) × k`` orthonormal contrasts (rows orthonormal and orthogonal to the ones)."""
+    h = np.zeros((k - 1, k))
+    for i in range(1, k):
+        h[i - 1, :i] = 1.0
+        h[i - 1, i] = -float(i)
+        h[i - 1] /= math.sqrt(i * (i + 1))
+    return h
+
+
+def gg_epsilon(y: np.ndarray, contrasts: np.ndarray) -> float:
+    """Greenhouse–Geisser ``ε = (tr S)² / (m · tr S²)`` with ``S`` the sample covariance of
+    ``y @ contrastsᵀ`` (``y``: subjects × cells; ``contrasts``: m × cells, orthonormal rows).
+    1 for a one-contrast effect; in ``[1/m, 1]``."""
+    z = y @ contrasts.T
+    m = contrasts.shape[0]
+    if m == 1:
+        return 1.0
+    cov = np.cov(z, rowvar=False, ddof=1)
+    tr2 = float(np.trace(cov @ cov))
+    return float(np.trace(cov) ** 2 / (m * tr2)) if tr2 > 0 else 1.0
+
+
+def _term_contrasts(levels: list[int], term: list[int]) -> np.ndarray:
+    """The orthonormal contrasts of a term (factor indices) over the factorial cells."""
+    out = np.ones((1, 1))
+    for f, k in enumerate(levels):
+        c = helmert(k) if f in term else np.ones((1, k)) / math.sqrt(k)
+        out = np.kron(out, c)
+    return out
+
+
 def _anovarm(d: pd.DataFrame, depvar: str, facs: tuple[str, ...]) -> Anova:
     from statsmodels.stats.anova import AnovaRM
 
     tab = AnovaRM(d, depvar, "subject", within=list(facs)).fit().anova_table
-    terms = tuple(
-        AnovaTerm(str(name), float(r["F Value"]), float(r["Num DF"]), float(r["Den DF"]),
-                  float(r["Pr > F"]),
-                  partial_eta_sq(float(r["F Value"]), float(r["Num DF"]), float(r["Den DF"])))
-        for name, r in tab.iterrows())
-    return Anova("AnovaRM", depvar, facs, int(d["subject"].nunique()), len(d), terms,
-                 "no sphericity correction")
+    wide = d.pivot_table(index="subject", columns=list(facs), values=depvar).sort_index(
+        axis=1)
+    y = wide.to_numpy(dtype=np.float64)
+    levels = [d[f].nunique() for f in facs]
+    terms = []
+    for name, r in tab.iterrows():
+        f, d1, d2 = float(r["F Value"]), float(r["Num DF"]), float(r["Den DF"])
+        idx = [facs.index(x) for x in str(name).split(":")]
+        eps = gg_epsilon(y, _term_contrasts(levels, idx))
+        p_gg = float(sps.f.sf(f, eps * d1, eps * d2)) if math.isfinite(f) else math.nan
+        terms.append(AnovaTerm(str(name), f, d1, d2, float(r["Pr > F"]),
+                               partial_eta_sq(f, d1, d2), eps, p_gg))
+    return Anova("AnovaRM", depvar, facs, int(d["subject"].nunique()), len(d), tuple(terms),
+                 "p uncorrected; p_gg Greenhouse–Geisser corrected")
 
 
 def _mixedlm(d: pd.DataFrame, depvar: str, facs: tuple[str, ...]) -> Anova:
@@ -390,6 +448,11 @@ def analyse(df: pd.DataFrame, alpha: float = ALPHA) -> dict[str, Any]:
         doc["anova_rate_of_advance"] = asdict(rm_anova(df))
     except (ValueError, np.linalg.LinAlgError) as exc:
         doc["errors"]["anova_rate_of_advance"] = str(exc)
+    if doc.get("anova_rate_of_advance", {}).get("method") == "MixedLM":
+        try:  # the balanced core as well: AnovaRM with sphericity correction
+            doc["anova_rate_of_advance_complete"] = asdict(rm_anova(df, complete_only=True))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            doc["errors"]["anova_rate_of_advance_complete"] = str(exc)
     algs = set(df["algorithm"])
     if {"m3", "cbv"} <= algs:
         doc["tost_m3_cbv"] = paper_tost(df, alpha=alpha)
@@ -409,13 +472,16 @@ def analyse_file(path: str | Path) -> dict[str, Any]:
 def summary_text(doc: dict[str, Any]) -> str:
     """A few lines for the terminal: ANOVA terms, the rate-of-advance TOSTs, success."""
     lines = []
-    an = doc.get("anova_rate_of_advance")
-    if an:
+    for key in ("anova_rate_of_advance", "anova_rate_of_advance_complete"):
+        an = doc.get(key)
+        if not an:
+            continue
         lines.append(f"rate of advance, {an['method']} ({an['subjects']} subjects, "
-                     f"{an['n']} trials):")
+                     f"{an['n']} trials{', complete subjects' if 'complete' in key else ''}):")
         for t in an["terms"]:
+            gg = "" if t.get("p_gg") is None else f"  p_GG = {_g(t['p_gg'])}"
             lines.append(f"  {t['effect']:22s} F({t['df_num']:g}, {t['df_den']:g}) = "
-                         f"{_g(t['f'])}  p = {_g(t['p'])}  partial eta² = "
+                         f"{_g(t['f'])}  p = {_g(t['p'])}{gg}  partial eta² = "
                          f"{_g(t['partial_eta_sq'])}")
     for t in (doc.get("tost_m3_cbv") or {}).get("tests", []):
         if t["label"].split(" ", 2)[-1].startswith("rate_of_advance"):

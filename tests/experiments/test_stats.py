@@ -270,3 +270,45 @@ def test_analyse_reports_what_it_cannot_compute():
     assert "anova" in S.summary_text(doc).lower() or "AnovaRM" in S.summary_text(doc)
     tiny = S.analyse(frame({("m1", "dark"): [0.2]}))
     assert "anova_rate_of_advance" in tiny["errors"] and "tost_m3_cbv" in tiny["errors"]
+
+
+def test_greenhouse_geisser_epsilon_matches_box_formula_and_bounds():
+    rng = np.random.default_rng(12)
+    k, n = 4, 9
+    y = rng.normal(0, 1, (n, k)) @ rng.normal(0, 1, (k, k))  # non-spherical
+    s = np.cov(y, rowvar=False)
+    # Box (1954) / Greenhouse–Geisser on the covariance of the k levels:
+    # ε = k²(mean diag − mean all)² / ((k − 1)(ΣΣ s_ij² − 2k Σ s̄_i.² + k² s̄²))
+    sbar, sdiag, srow = s.mean(), np.diag(s).mean(), s.mean(axis=1)
+    box = k * k * (sdiag - sbar) ** 2 / ((k - 1) * ((s ** 2).sum() - 2 * k * (srow ** 2).sum()
+                                                    + k * k * sbar ** 2))
+    eps = S.gg_epsilon(y, S.helmert(k))
+    assert eps == pytest.approx(box, rel=1e-10)
+    assert 1 / (k - 1) <= eps <= 1
+    h = S.helmert(5)
+    assert h @ h.T == pytest.approx(np.eye(4)) and np.abs(h.sum(axis=1)).max() < 1e-12
+
+
+def test_rm_anova_reports_gg_corrected_p():
+    rng = np.random.default_rng(13)
+    an = S.rm_anova(synthetic(rng, subjects=7, tiers=("indoor", "outdoor", "dark")))
+    for t in an.terms:
+        assert 0 < t.gg_epsilon <= 1 and t.p_gg >= t.p - 1e-12
+        assert t.p_gg == pytest.approx(sps.f.sf(t.f, t.gg_epsilon * t.df_num,
+                                                t.gg_epsilon * t.df_den))
+
+
+@pytest.mark.filterwarnings("ignore::statsmodels.tools.sm_exceptions.ConvergenceWarning")
+def test_complete_subjects_give_the_balanced_core_to_anovarm():
+    rng = np.random.default_rng(14)
+    df = synthetic(rng, subjects=5)
+    extra = df[(df.algorithm == "m3")].assign(replicate=lambda x: x.replicate + 5)
+    unbalanced = pd.concat([df, extra], ignore_index=True)  # m3 has 10 replicates
+    assert S.rm_anova(unbalanced).method == "MixedLM"
+    core = S.rm_anova(unbalanced, complete_only=True)
+    ref = S.rm_anova(df)
+    assert core.method == "AnovaRM" and core.subjects == 5
+    assert [t.f for t in core.terms] == pytest.approx([t.f for t in ref.terms])
+    doc = S.analyse(unbalanced)
+    assert doc["anova_rate_of_advance_complete"]["subjects"] == 5
+    assert "complete subjects" in S.summary_text(doc)
