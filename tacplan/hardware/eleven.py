@@ -125,13 +125,16 @@ class Eleven:
     """The Eleven robot (conforms to :class:`tacplan.types.Robot`).
 
     ``wiring`` names the links; ``links`` may supply the three transports (tactile, esp32,
-    vesc) instead, for tests. Ready when constructed: every device has answered. Raises
+    vesc) instead, for tests. ``start`` is the pose the odometry starts from (where the
+    robot was placed, in the world model's frame; the origin by default). Ready when
+    constructed: every device has answered. Raises
     :class:`TransportError` when a link cannot be opened or a device stays silent for
     ``[limits].connect_timeout_s`` (the robot is left stopped and every link closed).
     """
 
     def __init__(self, wiring: Wiring, clock: Callable[[], float] = time.monotonic,
-                 links: tuple[Transport, Transport, Transport] | None = None) -> None:
+                 links: tuple[Transport, Transport, Transport] | None = None,
+                 start: Pose2 | None = None) -> None:
         self.wiring = wiring
         self.limits = wiring.limits
         self._clock = clock
@@ -175,7 +178,7 @@ class Eleven:
         self._estop_requested = False
         self._estop_sent_s = -math.inf
         self._joint_rad = 0.0
-        self._odom = Pose2(0.0, 0.0, 0.0)
+        self._odom = start if start is not None and start.is_finite() else Pose2(0, 0, 0)
         self._v_meas = 0.0
         self._w_meas = 0.0
         self._status_t: float | None = None

@@ -317,3 +317,37 @@ def test_wiring_file_loads_and_errors_name_the_key(tmp_path):
             loads_wiring(text, "w.toml")
     with pytest.raises(ConfigError, match="cannot read"):
         load_wiring(tmp_path / "missing.toml")
+
+
+def test_the_layered_stack_drives_the_sim_through_the_hardware_path():
+    from tacplan.maps.world import WorldModel
+    from tacplan.sim.route import RouteTracker
+    from tacplan.stack import Stack, algorithm
+
+    course = load_course("figure8")
+    robot = SimRobot(course, SimParams(), np.random.default_rng(3), DEFAULT)
+    start = robot.true_pose
+    with SilEndpoint(robot) as ep, Eleven(_wiring(ep), start=start) as drv:
+        world = WorldModel(DEFAULT, course.grid_geometry(DEFAULT.grid.resolution_m,
+                                                         DEFAULT.rays.horizon_m + 0.5))
+        stack = Stack.build(DEFAULT, world, algorithm("layered-dstar"),
+                            course.route.centre_line, course.route.closed,
+                            (start.x_m, start.y_m))
+        tracker = RouteTracker(course, start.x_m, start.y_m)
+        ticks = faults = 0
+        t_end = time.monotonic() + 6.0
+        while time.monotonic() < t_end:
+            samples = drv.read_samples()
+            state = drv.state()
+            res = stack.tick(state, samples)
+            drv.send(res.command)
+            stack.plan_between_ticks(state)
+            ticks += 1
+            faults += res.fault is not None
+            tp = ep.robot.true_pose
+            status = tracker.update(tp.x_m, tp.y_m)
+        assert faults == 0 and ticks > 200
+        assert status.progress_m > 0.3, status
+        assert ep.robot.body_collisions == 0
+        assert drv.stream.seq.lost == 0
+        assert not [e for e in drv.events if e.kind == "fault"], drv.events
