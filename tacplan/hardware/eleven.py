@@ -174,6 +174,7 @@ class Eleven:
         self.vesc_values: vesc.VescValues | None = None
         self.joint_rejected = 0
         self._fault_latched = False
+        self._esp_tripped = False
         self.estopped = False
         self._estop_requested = False
         self._estop_sent_s = -math.inf
@@ -281,6 +282,11 @@ class Eleven:
             if sent is not None:
                 self._rtts.append(now - sent)
             self.watchdogs.feed("esp32")
+            esp_tripped = bool(msg.flags & cc.StatusFlags.WATCHDOG_TRIPPED)
+            if esp_tripped and not self._esp_tripped:
+                self._event("event", "esp32_watchdog", "the ESP32 stopped the body: no "
+                            "heartbeat within its timeout")
+            self._esp_tripped = esp_tripped
             if msg.flags & cc.StatusFlags.ESTOP_PRESSED and not self.estopped:
                 self.estop(cc.EStopReason.BUTTON)
         elif isinstance(msg, cc.Telemetry):

@@ -351,3 +351,22 @@ def test_the_layered_stack_drives_the_sim_through_the_hardware_path():
         assert ep.robot.body_collisions == 0
         assert drv.stream.seq.lost == 0
         assert not [e for e in drv.events if e.kind == "fault"], drv.events
+
+
+def test_the_esp32_button_and_a_vesc_fault_stop_the_robot(sil):
+    ep, drv = sil
+    _drive(drv, 0.5, Command(0.2, 0.0, SWEEP))
+    faulty = vesc.VescValues(mask=(1 << 15) | (1 << 16), fault_code=4, pid_pos_rad=0.0)
+    ep.inject_vesc(vesc.pack_frame(vesc.encode_values_payload(faulty, selective=True)))
+    _drive(drv, 0.2, Command(0.2, 0.0, SWEEP))
+    ev = [e for e in drv.events if e.name == "vesc_fault"]
+    assert len(ev) == 1 and "ABS_OVER_CURRENT" in ev[0].detail
+    assert ep.body_command == (0.0, 0.0) and not drv.healthy
+    assert drv.reset_faults()
+    _drive(drv, 0.5, Command(0.2, 0.0, SWEEP))
+    assert ep.body_command[0] > 0.0
+    ep.estopped = True  # the ESP32's button: STATUS carries ESTOP_PRESSED
+    _drive(drv, 0.3, Command(0.2, 0.0, SWEEP))
+    assert drv.estopped and any(e.name == "estop" and e.detail == "BUTTON"
+                                for e in drv.events)
+    assert ep.body_command == (0.0, 0.0)
