@@ -50,6 +50,7 @@ from tacplan.hardware import control_codec as cc
 from tacplan.hardware import vesc
 from tacplan.hardware.tactile_codec import TactileStream
 from tacplan.hardware.transports import (
+    BleTransport,
     SerialTransport,
     Transport,
     TransportError,
@@ -72,14 +73,26 @@ MOTOR_ESTOP_HOLD_S = 5.0
 """How long one MOTOR_ESTOP keeps the VESC released; re-sent at half this while e-stopped."""
 
 
+TACTILE_SERVICE_UUID = "7ac7a100-0001-4c3e-9b1d-7ac7e1e7e000"
+"""The Nano's tactile GATT service (the sketch must use the same UUIDs)."""
+
+TACTILE_NOTIFY_UUID = "7ac7a100-0002-4c3e-9b1d-7ac7e1e7e000"
+"""The characteristic notifying tactile frames (format: tactile_codec)."""
+
+CALIBRATION_UUID = "7ac7a100-0003-4c3e-9b1d-7ac7e1e7e000"
+"""The writable calibration characteristic."""
+
+
 def open_link(spec: LinkSpec, where: str) -> Transport:
-    """Open the transport a wiring entry names; raises TransportError (BLE: not yet)."""
+    """Open the transport a wiring entry names; raises TransportError."""
     if spec.kind == "udp":
         return UdpTransport(("0.0.0.0", 0) if not spec.address.startswith("127.")
                             else ("127.0.0.1", 0), parse_address(spec.address, where))
     if spec.kind == "serial":
         return SerialTransport(spec.port, spec.baud)
-    raise TransportError(f"{where}: transport {spec.kind!r} is not implemented yet")
+    if spec.kind == "ble":
+        return BleTransport(spec.address, TACTILE_NOTIFY_UUID, CALIBRATION_UUID)
+    raise TransportError(f"{where}: transport {spec.kind!r} is not known")
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,7 +10,10 @@ One small protocol, :class:`Transport`, and its implementations:
   file descriptor: :func:`open_pty` gives it with the slave's path, which a
   :class:`SerialTransport` then opens like any serial port (tests and the SIL endpoint);
 - :class:`LoopbackTransport` — an in-process pair of queues (:meth:`LoopbackTransport.pair`),
-  with a switch that cuts the link for fault tests.
+  with a switch that cuts the link for fault tests;
+- :class:`BleTransport` — notifications of one GATT characteristic through bleak (an
+  optional extra, ``pip install tacplan[ble]``), its asyncio loop in its own thread,
+  reconnecting with exponential back-off.
 
 Every transport is open when constructed; :meth:`Transport.recv` waits at most
 ``timeout_s`` seconds and returns ``b""`` when nothing came (never raises on a timeout);
@@ -26,6 +29,7 @@ each input turn silence into a stop.
 
 from __future__ import annotations
 
+import asyncio
 import collections
 import contextlib
 import logging
@@ -345,3 +349,161 @@ class LoopbackTransport:
     def close(self) -> None:
         """Mark this end closed; safe to call twice."""
         self._closed = True
+
+
+class BleTransport:
+    """Notifications from one GATT characteristic, one per :meth:`recv`; writes to another.
+
+    bleak runs on its own asyncio loop in a daemon thread. A supervisor connects, enables
+    notifications on ``notify_uuid`` and waits; on a disconnect (or a failed attempt) it
+    retries after a back-off that doubles from ``backoff_s[0]`` to at most ``backoff_s[1]``
+    seconds, and resets once connected (``reconnects`` counts the retries). Notifications
+    arriving while nobody reads are kept up to ``max_queue`` (the oldest dropped, counted in
+    ``dropped``). :meth:`send` writes ``data`` without response to ``write_uuid`` (the
+    calibration characteristic); without a connection or a ``write_uuid`` it is counted in
+    ``send_errors``. ``backend`` is passed to ``bleak.BleakClient`` (tests use a fake Nano).
+
+    Ready when constructed: raises :class:`TransportError` when bleak is not installed or no
+    connection is made within ``connect_timeout_s``.
+    """
+
+    def __init__(self, address: str, notify_uuid: str, write_uuid: str | None = None,
+                 connect_timeout_s: float = 10.0, backoff_s: tuple[float, float] = (0.5, 8.0),
+                 max_queue: int = 4096, backend: type | None = None) -> None:
+        try:
+            import bleak
+        except ImportError as exc:
+            raise TransportError("the BLE transport needs bleak: pip install 'tacplan[ble]'"
+                                 ) from exc
+        self._bleak = bleak
+        self.address = address
+        self.notify_uuid = notify_uuid
+        self.write_uuid = write_uuid
+        self.backoff_s = backoff_s
+        self._backend = backend
+        self._items: collections.deque[bytes] = collections.deque()
+        self._max_queue = max_queue
+        self._cond = threading.Condition()
+        self._connected = threading.Event()
+        self._client = None
+        self.sent = 0
+        self.received = 0
+        self.send_errors = 0
+        self.dropped = 0
+        self.reconnects = 0
+        self.connects = 0
+        self._closed = False
+        self._loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._loop.run_forever, name="ble-" + address,
+                                        daemon=True)
+        self._thread.start()
+        self._closing = asyncio.Event()
+        self._task = asyncio.run_coroutine_threadsafe(self._supervise(), self._loop)
+        if not self._connected.wait(connect_timeout_s):
+            self.close()
+            raise TransportError(f"BLE device {address}: no connection within "
+                                 f"{connect_timeout_s:g} s")
+
+    @property
+    def connected(self) -> bool:
+        """True while the device is connected and notifying."""
+        return self._connected.is_set()
+
+    def _on_notify(self, _sender: object, data: bytearray) -> None:
+        with self._cond:
+            if len(self._items) >= self._max_queue:
+                self._items.popleft()
+                self.dropped += 1
+            self._items.append(bytes(data))
+            self._cond.notify()
+
+    async def _supervise(self) -> None:
+        delay = self.backoff_s[0]
+        first = True
+        while not self._closing.is_set():
+            if not first:
+                self.reconnects += 1
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(self._closing.wait(), delay)
+                delay = min(delay * 2.0, self.backoff_s[1])
+                if self._closing.is_set():
+                    break
+            first = False
+            lost = asyncio.Event()
+            kw = {} if self._backend is None else {"backend": self._backend}
+            client = self._bleak.BleakClient(self.address,
+                                             disconnected_callback=lambda _c, e=lost: e.set(), **kw)
+            try:
+                await client.connect()
+                await client.start_notify(self.notify_uuid, self._on_notify)
+            except Exception as exc:  # bleak raises many kinds; all mean "retry later"
+                log.info("BLE %s: connection failed: %s", self.address, exc)
+                with contextlib.suppress(Exception):
+                    await client.disconnect()
+                continue
+            self._client = client
+            self.connects += 1
+            self._connected.set()
+            delay = self.backoff_s[0]
+            log.info("BLE %s: connected", self.address)
+            waits = [asyncio.ensure_future(lost.wait()),
+                     asyncio.ensure_future(self._closing.wait())]
+            await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+            for w in waits:
+                w.cancel()
+            self._connected.clear()
+            self._client = None
+            with contextlib.suppress(Exception):
+                await client.disconnect()
+            if not self._closing.is_set():
+                log.warning("BLE %s: disconnected, reconnecting", self.address)
+
+    def _check(self) -> None:
+        if self._closed:
+            raise TransportError(f"BLE transport {self.address} used after close()")
+
+    def send(self, data: bytes) -> None:
+        """Write ``data`` (without response) to ``write_uuid``; lossy, never blocks."""
+        self._check()
+        client = self._client
+        if client is None or self.write_uuid is None:
+            self.send_errors += 1
+            return
+        fut = asyncio.run_coroutine_threadsafe(
+            client.write_gatt_char(self.write_uuid, bytes(data), response=False), self._loop)
+
+        def done(f: object) -> None:
+            if fut.cancelled() or fut.exception() is not None:
+                self.send_errors += 1
+            else:
+                self.sent += 1
+
+        fut.add_done_callback(done)
+
+    def recv(self, timeout_s: float) -> bytes:
+        """The oldest notification, waiting at most ``timeout_s``; ``b""`` on timeout."""
+        self._check()
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        with self._cond:
+            while not self._items:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return b""
+                self._cond.wait(left)
+            data = self._items.popleft()
+        self.received += 1
+        return data
+
+    def close(self) -> None:
+        """Disconnect, stop the loop and its thread; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(Exception):
+            self._loop.call_soon_threadsafe(self._closing.set)
+            self._task.result(timeout=5.0)
+        with contextlib.suppress(Exception):
+            self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=5.0)
+        if not self._thread.is_alive():
+            self._loop.close()

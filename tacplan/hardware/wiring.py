@@ -4,8 +4,8 @@ calibration and safety limits. TOML, loaded into frozen dataclasses, validated o
 Sections (every key optional unless marked; units in the names)::
 
     [tactile]                       # the Nano 33 BLE
-    transport = "udp"               # "udp" | "serial" (| "ble": not yet implemented)
-    address = "127.0.0.1:47011"     # udp: the device's HOST:PORT (required for udp)
+    transport = "udp"               # "udp" | "serial" | "ble" (bleak, the [ble] extra)
+    address = "127.0.0.1:47011"     # udp: HOST:PORT; ble: the device address (required)
     port = "/dev/ttyACM0"           # serial: device path (required for serial)
     baud = 115200
     sample_hz = 83.0
