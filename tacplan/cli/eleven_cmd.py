@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from tacplan.config import load_config
+from tacplan.errors import InputError
 from tacplan.hardware.eleven import Eleven
 from tacplan.hardware.tactile_codec import FORMAT_VERSION
 from tacplan.hardware.transports import parse_address
@@ -39,6 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--course", default="figure8", metavar="NAME|FILE")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--config", metavar="FILE", help="TOML config overriding the defaults")
+    s.add_argument("--heartbeat-timeout-s", type=float, default=0.05,
+                   help="the ESP32's heartbeat watchdog (default 0.05 s)")
     s.add_argument("--duration-s", type=float, help="stop after this many seconds")
     s.set_defaults(func=_sim_endpoint)
 
@@ -57,7 +60,11 @@ def _sim_endpoint(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     robot = SimRobot(load_course(args.course), SimParams.from_dict(None),
                      np.random.default_rng(args.seed), config)
-    ep = SilEndpoint(robot, control=(host, port), tactile=(host, port + 1), pty_link=args.pty)
+    if not 0 < port < 65535:
+        raise InputError(f"--udp {args.udp}: PORT must be in 1..65534 (PORT+1 is the tactile "
+                         "link)")
+    ep = SilEndpoint(robot, control=(host, port), tactile=(host, port + 1), pty_link=args.pty,
+                     heartbeat_timeout_s=args.heartbeat_timeout_s)
     done = threading.Event()
     old = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -122,3 +129,13 @@ def _check(args: argparse.Namespace) -> int:
 
 def _ms(x: float) -> float | None:
     return None if not math.isfinite(x) else round(x * 1e3, 2)
+
+
+def _cli_main(argv: list[str]) -> int:
+    """Run only these subcommands (before they are in ``tacplan.cli.COMMAND_MODULES``)."""
+    from tacplan.cli import Parser
+
+    parser = Parser(prog="tacplan")
+    register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)

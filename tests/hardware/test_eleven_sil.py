@@ -370,3 +370,68 @@ def test_the_esp32_button_and_a_vesc_fault_stop_the_robot(sil):
     assert drv.estopped and any(e.name == "estop" and e.detail == "BUTTON"
                                 for e in drv.events)
     assert ep.body_command == (0.0, 0.0)
+
+
+def _cli(argv):
+    import argparse
+
+    from tacplan.cli import eleven_cmd
+
+    parser = argparse.ArgumentParser(prog="tacplan")
+    eleven_cmd.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_eleven_check_reports_rates_loss_latency_and_firmware(tmp_path, capsys):
+    import json
+
+    robot = SimRobot(load_course("figure8"), SimParams(), np.random.default_rng(4), DEFAULT)
+    with SilEndpoint(robot) as ep:
+        c, t = ep.control_address, ep.tactile_address
+        path = tmp_path / "wiring.toml"
+        path.write_text(f'[tactile]\naddress = "{t[0]}:{t[1]}"\ntimeout_periods = 30.0\n'
+                        f'[esp32]\naddress = "{c[0]}:{c[1]}"\nstatus_timeout_s = 0.5\n'
+                        f'[vesc]\nport = "{ep.vesc_port}"\ntelemetry_timeout_s = 0.5\n')
+        rc = _cli(["eleven", "check", str(path), "--duration-s", "1.0", "--json"])
+        report = json.loads(capsys.readouterr().out)
+        x0 = ep.robot.true_pose
+    assert rc == 0, report
+    assert 60.0 < report["tactile"]["rate_hz"] < 90.0 and report["tactile"]["lost"] == 0
+    assert report["esp32"]["firmware"] == "1.0" and report["esp32"]["heartbeat_rtt_p50_ms"] > 0
+    assert report["vesc"]["replies"] > 10 and report["vesc"]["fault"] == "NONE"
+    assert robot.distance_m == 0.0 and x0 == robot.true_pose  # the check stands still
+
+
+def test_sim_endpoint_command_serves_the_links(tmp_path):
+    import subprocess
+    import sys
+
+    probe = UdpTransport(("127.0.0.1", 0))
+    port = probe.local_address[1]
+    probe.close()
+    link = tmp_path / "vesc"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from tacplan.cli.eleven_cmd import _cli_main; "
+         "sys.exit(_cli_main(sys.argv[1:]))", "sim-endpoint", "--udp", f"127.0.0.1:{port}",
+         "--pty", str(link), "--duration-s", "2.5"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline()
+        assert f"127.0.0.1:{port}" in first and str(link) in first, first
+        w = wiring_from_dict({"tactile": {"address": f"127.0.0.1:{port + 1}",
+                                          "timeout_periods": 30.0},
+                              "esp32": {"address": f"127.0.0.1:{port}",
+                                        "status_timeout_s": 0.5},
+                              "vesc": {"port": str(link), "telemetry_timeout_s": 0.5}})
+        with Eleven(w) as drv:
+            got = _drive(drv, 0.5, Command(0.1, 0.0, SWEEP))
+            assert len(got) > 25 and drv.stream.seq.lost == 0
+        out, err = proc.communicate(timeout=10)
+        assert proc.returncode == 0, err
+        assert "watchdog stops" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert not link.exists()  # the symlink is removed on exit
