@@ -435,3 +435,38 @@ def test_sim_endpoint_command_serves_the_links(tmp_path):
             proc.kill()
             proc.wait()
     assert not link.exists()  # the symlink is removed on exit
+
+
+@pytest.fixture(params=["sim", "eleven"])
+def any_robot(request):
+    """Every implementation of the Robot protocol: the simulator, and Eleven over SIL."""
+    sim = SimRobot(load_course("figure8"), SimParams(), np.random.default_rng(5), DEFAULT)
+    if request.param == "sim":
+        yield sim
+        sim.close()
+        return
+    ep = SilEndpoint(sim)
+    drv = Eleven(_wiring(ep), start=sim.true_pose)
+    yield drv
+    drv.close()
+    ep.close()
+
+
+def test_robot_contract(any_robot):
+    from tacplan.types import RobotState, TactileSample
+
+    robot: Robot = any_robot
+    samples = []
+    for _ in range(60):
+        samples += robot.read_samples()
+        robot.send(Command(0.1, 0.1, SWEEP))
+    assert samples and all(isinstance(s, TactileSample) for s in samples)
+    assert [s.seq for s in samples] == sorted(s.seq for s in samples)  # oldest first
+    assert all(math.isfinite(x) for s in samples for x in (s.t_s, s.fsr_n, s.bend_rad,
+                                                            s.joint_rad))
+    st = robot.state()
+    assert isinstance(st, RobotState) and st.odom.is_finite()
+    assert st.t_s >= samples[-1].t_s - 0.05
+    robot.send(Command(math.nan, math.inf))  # never raises; becomes a stop
+    robot.close()
+    robot.close()
