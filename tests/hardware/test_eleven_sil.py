@@ -18,6 +18,7 @@ import itertools
 import math
 import struct
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,6 +37,7 @@ from tacplan.sim.endpoint import SilEndpoint, newtons_to_fsr_raw, radians_to_ben
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.types import Command, Robot, SweepMode, TentacleCommand
 
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "eleven-sil.toml"
 SWEEP = TentacleCommand(SweepMode.SWEEP, math.radians(40), 1.0, 0.0)
 
 
@@ -297,7 +299,7 @@ def test_calibration_round_trips_through_the_endpoint():
 
 
 def test_wiring_file_loads_and_errors_name_the_key(tmp_path):
-    w = load_wiring("examples/eleven-sil.toml")
+    w = load_wiring(EXAMPLE)
     assert w.tactile.link.kind == "udp" and w.vesc.link.baud == 115200
     assert w.tactile.timeout_s == pytest.approx(6 / 83)
     base = ('[tactile]\naddress = "127.0.0.1:1"\n[esp32]\naddress = "127.0.0.1:2"\n'
