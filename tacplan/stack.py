@@ -26,6 +26,7 @@ import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -180,18 +181,83 @@ class PlanWorker:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+class GoalSource(Protocol):
+    """Where the global layer's goals come from (world frame, m): the route's checkpoints
+    (:class:`RouteGoals`) or, with no route, frontiers of the tactile map
+    (:class:`tacplan.experiments.explore.FrontierGoals`)."""
+
+    def goal(self, x_m: float, y_m: float, s_route_m: float, t_s: float,
+             field: CostField) -> tuple[float, float] | None:
+        """The goal for a robot at ``(x, y)`` (route progress ``s_route_m``, time ``t_s``) on
+        the layer's current cost field; None when there is nothing to plan to. Called
+        whenever a replan could be due, so it must be cheap when the goal stands."""
+        ...
+
+    def current(self) -> tuple[float, float] | None:
+        """The goal last returned by :meth:`goal` (what a request plans to)."""
+        ...
+
+    def failed(self, status: PlanStatus, goal: tuple[float, float]) -> None:
+        """A plan to ``goal`` ended with ``status`` (not OK)."""
+        ...
+
+
+class RouteGoals:
+    """Checkpoints every ``[layered] goal_ahead_m`` of arc length along a route."""
+
+    def __init__(self, config: Config, route: Polyline) -> None:
+        self.config = config
+        self.route = route
+        self._checkpoint = 0
+
+    def goal(self, x_m: float, y_m: float, s_route_m: float, t_s: float = 0.0,
+             field: CostField | None = None) -> tuple[float, float]:
+        """The current checkpoint on the route: every ``goal_ahead_m`` of arc length, the
+        next one once the robot is within ``goal_reach_m`` of it or the route progress has
+        passed it."""
+        lc = self.config.layered
+        step = lc.goal_ahead_m
+        k = max(self._checkpoint, math.floor(s_route_m / step) + 1)
+        # an open route ends: its last checkpoint is the end (never loop past it)
+        k_last = math.inf if self.route.closed else math.ceil(self.route.length_m / step)
+        k = min(k, k_last)
+        while k < k_last and math.hypot(*np.subtract(self.route.point_at(k * step),
+                                                     (x_m, y_m))) < lc.goal_reach_m:
+            k += 1
+        self._checkpoint = k
+        return self.route.point_at(k * step)
+
+    def current(self) -> tuple[float, float]:
+        """The current checkpoint."""
+        return self.route.point_at(self._checkpoint * self.config.layered.goal_ahead_m)
+
+    def failed(self, status: PlanStatus, goal: tuple[float, float]) -> None:
+        """A checkpoint inside an obstacle: take the next."""
+        if status is PlanStatus.GOAL_BLOCKED:
+            self._checkpoint += 1
+
+
 class GlobalLayer:
-    """The global planner over the world model's cost field, goal ahead on the route."""
+    """The global planner over the world model's cost field, its goals from ``goals``
+    (default: checkpoints ahead on ``route``), its cell costs from ``params`` (default: the
+    ``[layered]`` config)."""
 
     def __init__(self, config: Config, world: WorldModel, planner: str,
-                 route: Polyline, worker: PlanWorker) -> None:
+                 route: Polyline | None, worker: PlanWorker,
+                 goals: GoalSource | None = None, params: CostParams | None = None) -> None:
         lc = config.layered
         self.config = config
         self.world = world
         self.route = route
         self.worker = worker
-        self.params = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
-                                 inflation_m=lc.inflation_m, unknown_policy=lc.unknown)
+        if goals is None:
+            if route is None:
+                raise InputError("the global layer needs a route or a goal source")
+            goals = RouteGoals(config, route)
+        self.goals: GoalSource = goals
+        self.params = params if params is not None else CostParams(
+            memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
+            inflation_m=lc.inflation_m, unknown_policy=lc.unknown)
         self.field = self._full_field()
         options = {"budget_s": lc.rrt_budget_s, "seed": 1} if planner == "rrtstar" else {}
         self.planner: GlobalPlanner = make_planner(planner, self.field, **options)
@@ -200,7 +266,6 @@ class GlobalLayer:
         self.path_t_s = -math.inf
         self.goal: tuple[float, float] | None = None
         self.path_goal: tuple[float, float] | None = None
-        self._checkpoint = 0
         self._changed: list[np.ndarray] = []
         self._version = world.version
         self._dirty = True
@@ -228,21 +293,10 @@ class GlobalLayer:
                 return True
         return False
 
-    def _goal(self, x_m: float, y_m: float, s_route_m: float) -> tuple[float, float]:
-        """The current checkpoint on the route: every ``goal_ahead_m`` of arc length, the
-        next one once the robot is within ``goal_reach_m`` of it or the route progress has
-        passed it."""
-        lc = self.config.layered
-        step = lc.goal_ahead_m
-        k = max(self._checkpoint, math.floor(s_route_m / step) + 1)
-        # an open route ends: its last checkpoint is the end (never loop past it)
-        k_last = math.inf if self.route.closed else math.ceil(self.route.length_m / step)
-        k = min(k, k_last)
-        while k < k_last and math.hypot(*np.subtract(self.route.point_at(k * step),
-                                                     (x_m, y_m))) < lc.goal_reach_m:
-            k += 1
-        self._checkpoint = k
-        return self.route.point_at(k * step)
+    def _goal(self, x_m: float, y_m: float, s_route_m: float,
+              t_s: float = 0.0) -> tuple[float, float] | None:
+        """The goal source's current goal (see :class:`GoalSource`)."""
+        return self.goals.goal(x_m, y_m, s_route_m, t_s, self.field)
 
     def due(self, t_s: float, x_m: float, y_m: float, s_route_m: float) -> bool:
         """Whether to replan now: the checkpoint moved, the map changed the cost on or near
@@ -261,14 +315,19 @@ class GlobalLayer:
                 self._changed.append(changed)
                 if self._near_path(changed):
                     self._dirty = True
-        goal = self._goal(x_m, y_m, s_route_m)
+        goal = self._goal(x_m, y_m, s_route_m, t_s)
+        if goal is None:
+            return False  # nothing to plan to (the path in use, if any, stays)
         if goal != self.goal:
             self._dirty = True
         return self._dirty or t_s - self.path_t_s >= self.config.layered.replan_period_s
 
     def request(self, tick: int, t_s: float, x_m: float, y_m: float) -> None:
-        """Start a plan from ``(x, y)`` to the current checkpoint on the cost field; a
-        periodic replan first rebuilds the field (the memory has decayed since)."""
+        """Start a plan from ``(x, y)`` to the goal source's current goal on the cost
+        field; a periodic replan first rebuilds the field (the memory has decayed since)."""
+        goal = self.goals.current()
+        if goal is None:
+            return
         if not self._dirty:
             new = self._full_field()
             self._changed.append(new.changed_cells(self.field))
@@ -281,8 +340,7 @@ class GlobalLayer:
             self.planner.update(self.field, changed)
         else:
             self.planner.update(self.field)
-        self.goal = self.route.point_at(self._checkpoint * self.config.layered.goal_ahead_m)
-        goal = self.goal
+        self.goal = goal
         planner = self.planner
         self.worker.submit(tick, lambda: planner.plan((x_m, y_m), goal), (t_s, goal))
 
@@ -293,8 +351,7 @@ class GlobalLayer:
         still-valid path only when cheaper by ``switch_margin``."""
         self.path_t_s = t_s
         if res.status is not PlanStatus.OK or res.path is None:
-            if res.status is PlanStatus.GOAL_BLOCKED:
-                self._checkpoint += 1  # a checkpoint inside an obstacle: take the next
+            self.goals.failed(res.status, goal)  # e.g. a checkpoint inside an obstacle
             return None
         if self.path is not None and goal == self.path_goal:
             # compare with what is left of the old path from where the new one starts

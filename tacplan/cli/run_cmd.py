@@ -19,8 +19,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--course", default="figure8", metavar="NAME|FILE",
                    help="a shipped course (see `tacplan courses`) or a course TOML file")
     r.add_argument("--lighting", default="indoor", choices=LIGHTING)
-    r.add_argument("--policy", default="m3", choices=POLICY_NAMES,
-                   help="a reactive policy, tdstar (D* Lite + follower) or a layered stack")
+    r.add_argument("--task", default="route", choices=("route", "explore"),
+                   help="route: follow the course's route (default); explore: no route, "
+                        "frontier goals from the entry to the course's egress")
+    r.add_argument("--policy", default=None, choices=POLICY_NAMES,
+                   help="a reactive policy, tdstar (D* Lite + follower) or a layered stack "
+                        "(default m3; layered-dstar for --task explore)")
     r.add_argument("--gate", choices=("mpc", "none"),
                    help="the speed gate (default: mpc for the layered stacks, else none)")
     r.add_argument("--seed", type=int, default=0)
@@ -53,6 +57,10 @@ def _progress_bar(enabled: bool):
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.task == "explore":
+        return _explore(args)
+    if args.policy is None:
+        args.policy = "m3"
     cfg = load_config(args.config)
     out = Path(args.out)
     name = Path(args.course).stem if args.course.endswith(".toml") else args.course
@@ -107,6 +115,75 @@ def _run(args: argparse.Namespace) -> int:
         ("body collisions / faults", f"{m.body_collisions} / {dict(m.faults) or 'none'}"),
         ("simulated", f"{res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s "
                       f"({res.sim_time_s / max(res.wall_time_s, 1e-9):.0f}x real time)"),
+        ("log", str(res.log_path)),
+    ]
+    if png is not None:
+        rows.append(("figure", str(png)))
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0
+
+
+def _explore(args: argparse.Namespace) -> int:
+    """``tacplan run --task explore``: the explore trial, with run's output conventions."""
+    from tacplan.experiments.explore import ExploreSpecIn, run_explore, shortest_egress_m
+
+    if args.policy is None:
+        args.policy = "layered-dstar"
+    cfg = load_config(args.config)
+    out = Path(args.out)
+    name = Path(args.course).stem if args.course.endswith(".toml") else args.course
+    stem = f"{name}-explore-{args.policy}-{args.lighting}-s{args.seed}"
+    spec = ExploreSpecIn(course=args.course, policy=args.policy, lighting=args.lighting,
+                         seed=args.seed, log_path=out / f"{stem}.mcap", gate=args.gate)
+    spec.check()
+    shortest_egress_m(load_course(args.course), cfg)  # no egress: fail before any output
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob(f"{stem}.*"):
+        old.unlink()
+    bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
+    res = run_explore(spec, cfg, progress=bar)
+    if bar is not None:
+        sys.stderr.write("\n")
+    summary = res.metrics.to_json_dict()
+    summary["log"] = str(res.log_path)
+    summary["end"] = res.end
+    png = None
+    if args.png:
+        from tacplan.plot import draw_trial
+
+        png = out / f"{stem}.png"
+        draw_trial(res, png)
+        summary["png"] = str(png)
+    meta = {"task": "explore", "course": res.course.name, "policy": args.policy,
+            "lighting": args.lighting, "lux": res.lux, "seed": args.seed,
+            "config_digest": cfg.digest(), "wall_time_s": res.wall_time_s}
+    write_text(out / f"{stem}.json", json.dumps({"summary": summary, "run": meta}, indent=2))
+    write_text(out / f"{stem}.config.toml", cfg.to_toml())
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    m, b = res.metrics, res.metrics.base
+    lat = b.latency
+
+    def opt(x: float | None, fmt: str) -> str:
+        return "n/a" if x is None else format(x, fmt)
+
+    rows = [
+        ("task / course / policy", f"explore / {res.course.name} / {args.policy} / "
+                                   f"{args.lighting} ({res.lux:.1f} lx), seed {args.seed}"),
+        ("result", f"{'SUCCESS' if m.success else 'FAIL'} ({res.end})"),
+        ("time to egress", f"{opt(m.time_to_egress_s, '.1f')} s"),
+        ("path", f"{b.distance_m:.2f} m travelled, shortest egress path "
+                 f"{m.shortest_egress_m:.2f} m, ratio {opt(m.path_ratio, '.2f')}"),
+        ("explored area", f"{m.explored_area_m2:.2f} m² touch-confirmed free, "
+                          f"{m.goals_chosen} frontier goals"),
+        ("contacts per metre", f"{b.contacts_per_m:.2f} ({b.contact_onsets} onsets)"),
+        ("policy latency", "n/a" if lat is None else
+         f"p50 {lat.p50_ms:.3f} ms, p95 {lat.p95_ms:.3f} ms, p99 {lat.p99_ms:.3f} ms"),
+        ("body collisions / faults", f"{b.body_collisions} / {dict(b.faults) or 'none'}"),
+        ("simulated", f"{res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s"),
         ("log", str(res.log_path)),
     ]
     if png is not None:

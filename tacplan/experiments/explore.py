@@ -1,0 +1,428 @@
+"""The explore trial: from the entry of an unknown space to its egress, by touch alone.
+
+The paper's problem statement (§1): an unknown confined space entered at one point, with
+obstacles and at least one path to egress, and a robot with touch-sensitive skin only. The
+robot is given no route and no map: the global layer's goals are frontiers of its own tactile
+map (:mod:`tacplan.planners.frontiers`), chosen by :class:`FrontierGoals`, planned to with
+T-D* Lite on the memory-weighted cost field; M3 with the MPC gate executes. The course's
+route is ignored; its ``egress`` polygon is not known to the robot — the run succeeds when
+the *true* pose enters it (an operator's marker, a door sill).
+
+The loop is :func:`tacplan.experiments.trial.run_trial`'s, per 83 Hz sensor period: the
+simulator advances and yields its sample → the stack ticks on the odometry state → the
+command goes out → the global layer's off-tick work. The trial ends at ``egress`` (recorded
+as the ``finish`` event, so :func:`~tacplan.experiments.metrics.metrics_from_log` scores it a
+success), at ``course.time_limit_s`` (``time_limit``), or at the first fatal fault:
+``body_collision``, ``left_course`` (the true pose left the course boundary) or ``stuck``
+(moved less than ``stuck_distance_m`` over ``stuck_window_s``).
+
+Explore metrics (beside the usual ones, :class:`ExploreMetrics`):
+
+- ``time_to_egress_s``: first tick → egress (None without it);
+- ``shortest_egress_m``: the shortest path on the *true* map from the start to any cell of
+  the egress — Dijkstra on the cost-field lattice (A*'s graph, all goals at once) of
+  ``Course.rasterise`` with lethal cells inflated by half the body width;
+- ``path_ratio``: true distance travelled to egress / ``shortest_egress_m`` (≥ 1 up to
+  discretisation; None without egress);
+- ``explored_area_m2``: touch-confirmed FREE cells of the final map × cell area;
+- ``contacts_per_m``: debounced contact onsets per metre travelled (as in every trial).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacplan.config import Config
+from tacplan.errors import InputError
+from tacplan.experiments.metrics import TrialMetrics, metrics_from_log
+from tacplan.experiments.trial import LIGHTING, trial_spec
+from tacplan.local.mpc_gate import make_gate
+from tacplan.local.protocol import make_policy
+from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
+from tacplan.maps.build import contact_map_from_world
+from tacplan.maps.contact_map import ContactMap
+from tacplan.maps.occupancy import FREE, OCCUPIED
+from tacplan.maps.world import WorldModel
+from tacplan.planners.costs import CostField, CostParams
+from tacplan.planners.frontiers import (
+    Frontier,
+    FrontierParams,
+    distance_field,
+    find_frontiers,
+)
+from tacplan.sim.course import Course, load_course
+from tacplan.sim.geometry import point_in_polygon
+from tacplan.sim.robot import SimParams, SimRobot
+from tacplan.stack import ALGORITHMS, GlobalLayer, PlanWorker, Stack, TickResult, algorithm
+from tacplan.types import PlanStatus
+
+log = logging.getLogger(__name__)
+
+#: The compositions an explore trial can run: those with a global layer to take frontiers.
+EXPLORE_POLICIES = tuple(k for k, a in ALGORITHMS.items() if a.planner is not None)
+
+
+class FrontierGoals:
+    """A :class:`tacplan.stack.GoalSource` of frontier targets on the world's tactile map.
+
+    The goal is (re)chosen when there is none, when the robot is within ``reach_m`` of it,
+    every ``period_s``, after a failed plan, and when it has been held ``timeout_s`` without
+    being reached. A periodic re-choice keeps the current goal while it is still a frontier
+    (a target within ``keep_m`` of it) unless the best scores ``switch_ratio`` times more
+    (no flip-flopping). Goals whose plans failed, or that timed out, are excluded within
+    ``keep_m`` for ``ban_s``. When no frontier keeps ``params.clearance_m``, the others are
+    taken (a tight spot). Frontiers are searched at most every ``min_interval_s``.
+    ``history`` keeps ``(t_s, x_m, y_m, score)`` of every choice.
+    """
+
+    def __init__(self, world: WorldModel, params: FrontierParams | None = None, *,
+                 reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
+                 keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 30.0,
+                 min_interval_s: float = 0.5) -> None:
+        self.world = world
+        self.params = params if params is not None else FrontierParams()
+        self.reach_m = reach_m
+        self.period_s = period_s
+        self.timeout_s = timeout_s
+        self.keep_m = keep_m
+        self.switch_ratio = switch_ratio
+        self.ban_s = ban_s
+        self.min_interval_s = min_interval_s
+        self._goal: tuple[float, float] | None = None
+        self._chosen_s = -math.inf
+        self._checked_s = -math.inf
+        self._t_s = 0.0
+        self._bans: list[tuple[float, float, float]] = []  # x, y, until_s
+        self.history: list[tuple[float, float, float, float]] = []
+        self.last_frontiers: list[Frontier] = []
+
+    def current(self) -> tuple[float, float] | None:
+        """The goal last chosen."""
+        return self._goal
+
+    def failed(self, status: PlanStatus, goal: tuple[float, float]) -> None:
+        """Ban the goal a plan failed to reach and choose again at the next call."""
+        self._ban(goal)
+        if goal == self._goal:
+            self._goal = None
+
+    def _ban(self, goal: tuple[float, float]) -> None:
+        self._bans.append((goal[0], goal[1], self._t_s + self.ban_s))
+
+    def goal(self, x_m: float, y_m: float, s_route_m: float, t_s: float,
+             field: CostField) -> tuple[float, float] | None:
+        """The frontier goal for a robot at ``(x, y)`` at ``t_s`` (see the class doc)."""
+        self._t_s = t_s
+        g = self._goal
+        if g is not None and t_s - self._chosen_s >= self.timeout_s:
+            self._ban(g)
+            g = self._goal = None
+        reached = g is not None and math.hypot(g[0] - x_m, g[1] - y_m) < self.reach_m
+        due = g is None or reached or t_s - self._checked_s >= self.period_s
+        if due and t_s - self._checked_s >= self.min_interval_s:
+            self._choose(x_m, y_m, t_s, field, keep=not reached)
+        return self._goal
+
+    def _choose(self, x_m: float, y_m: float, t_s: float, field: CostField,
+                keep: bool) -> None:
+        self._checked_s = t_s
+        self._bans = [b for b in self._bans if b[2] > t_s]
+        state = self.world.occupancy.state()
+        found: list[Frontier] = []
+        for params in (self.params, replace(self.params, clearance_m=0.0)):
+            found = [f for f in find_frontiers(state, field, (x_m, y_m), params)
+                     if all(math.hypot(f.x_m - bx, f.y_m - by) > self.keep_m
+                            for bx, by, _ in self._bans)]
+            if found or params.clearance_m == 0.0:
+                break  # none with clearance: a tight spot; try the others before giving up
+        self.last_frontiers = found
+        if not found:
+            self._goal = None
+            return
+        best = found[0]
+        g = self._goal
+        if keep and g is not None:
+            near = [f for f in found if math.hypot(f.x_m - g[0], f.y_m - g[1]) <= self.keep_m]
+            if near and best.score < self.switch_ratio * max(f.score for f in near):
+                return  # the current goal is still a frontier and about as good
+        self._goal = (best.x_m, best.y_m)
+        self._chosen_s = t_s
+        self.history.append((t_s, best.x_m, best.y_m, best.score))
+
+
+@dataclass(frozen=True, slots=True)
+class ExploreSpecIn:
+    """What to explore: course (shipped name or file, with an ``egress``), composition (a
+    layered one, :data:`EXPLORE_POLICIES`), lighting, seed, the log file (None: memory)."""
+
+    course: str = "room-clutter"
+    policy: str = "layered-dstar"
+    lighting: str = "indoor"
+    seed: int = 0
+    log_path: Path | None = None
+    gate: str | None = None
+    stuck_window_s: float = 10.0
+    stuck_distance_m: float = 0.05
+    time_limit_s: float | None = None  # None: the course's
+    frontiers: FrontierParams = field(default_factory=FrontierParams)
+    record: RecordOptions = field(default_factory=RecordOptions)
+
+    def check(self) -> None:
+        """Raise InputError naming the field when a value is unusable."""
+        algorithm(self.policy, self.gate)
+        if self.policy not in EXPLORE_POLICIES:
+            raise InputError(f"--policy {self.policy!r}: the explore task needs a global "
+                             f"layer, one of {', '.join(EXPLORE_POLICIES)}")
+        if self.lighting not in LIGHTING:
+            raise InputError(f"--lighting {self.lighting!r}: must be one of "
+                             f"{', '.join(LIGHTING)}")
+        if self.seed < 0:
+            raise InputError(f"--seed {self.seed}: must be >= 0")
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class ExploreMetrics:
+    """An explore trial's metrics: the usual ones (``base``) and the explore ones (see the
+    module docstring; m, s, m²; None where undefined)."""
+
+    base: TrialMetrics
+    reached_egress: bool
+    time_to_egress_s: float | None
+    shortest_egress_m: float
+    path_ratio: float | None
+    explored_area_m2: float
+    goals_chosen: int
+
+    @property
+    def success(self) -> bool:
+        """Egress reached within the time limit with no fatal fault."""
+        return self.base.success
+
+    @property
+    def repetitions(self) -> int:
+        """1 when the egress was reached (the trial figure's title reads it)."""
+        return self.base.repetitions
+
+    @property
+    def rate_of_advance_mps(self) -> float:
+        """The base metric (0: an explore run has no centre line)."""
+        return self.base.rate_of_advance_mps
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The ``tacplan run --json`` keys plus ``explore`` (non-finite numbers → None)."""
+        def num(x: float | None) -> float | None:
+            return x if x is not None and math.isfinite(x) else None
+
+        d = self.base.to_json_dict()
+        d["explore"] = {"reached_egress": self.reached_egress,
+                        "time_to_egress_s": num(self.time_to_egress_s),
+                        "shortest_egress_m": num(self.shortest_egress_m),
+                        "path_ratio": num(self.path_ratio),
+                        "explored_area_m2": self.explored_area_m2,
+                        "contacts_per_m": num(self.base.contacts_per_m),
+                        "goals_chosen": self.goals_chosen}
+        return d
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ExploreResult:
+    """A finished explore trial, shaped like :class:`~tacplan.experiments.trial.TrialResult`
+    (so the trial figure draws it) with :class:`ExploreMetrics` and the goals chosen
+    ``(t_s, x_m, y_m, score)``."""
+
+    spec: ExploreSpecIn
+    metrics: ExploreMetrics
+    end: str
+    course: Course
+    true_xy: np.ndarray
+    odom_xy: np.ndarray
+    final_map: ContactMap
+    log_path: Path | None
+    lux: float
+    sim_time_s: float
+    wall_time_s: float
+    goals: np.ndarray
+
+
+def shortest_egress_m(course: Course, config: Config) -> float:
+    """The shortest path (m) on the true map from the start to the egress (see the module
+    docstring); inf when the egress cannot be reached. Raises InputError without egress."""
+    if course.egress is None:
+        raise InputError(f"{course.source}: the explore task needs an [egress] region")
+    geom = course.grid_geometry(config.grid.resolution_m, 0.25)
+    occ = course.rasterise(geom)
+    state = np.where(occ, OCCUPIED, FREE).astype(np.int8)
+    field = CostField(geom, state, params=CostParams(inflation_m=0.5 * config.robot.width_m))
+    d = distance_field(field, (course.start.x_m, course.start.y_m))
+    jy, jx = np.mgrid[:geom.ny, :geom.nx]
+    cx, cy = geom.cell_centre(jx.ravel(), jy.ravel())
+    inside = point_in_polygon(np.column_stack([cx, cy]), course.egress)
+    vals = d.reshape(-1)[inside]
+    return float(vals.min()) if vals.size else math.inf
+
+
+#: Extra cost per metre of an UNKNOWN cell on the explore stack's cost field: paths keep to
+#: touch-confirmed ground and enter the unknown only where they must (at the frontier).
+UNKNOWN_COST = 2.0
+
+
+def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: str | None,
+                        params: FrontierParams) -> tuple[Stack, FrontierGoals]:
+    """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
+    costing :data:`UNKNOWN_COST` extra per metre."""
+    alg = algorithm(policy, gate)
+    assert alg.planner is not None
+    lc = config.layered
+    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m)
+    worker = PlanWorker("deferred", lc.expansions_per_tick)
+    cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
+                      inflation_m=lc.inflation_m, unknown_policy="cost",
+                      unknown_cost=UNKNOWN_COST)
+    layer = GlobalLayer(config, world, alg.planner, None, worker, goals=goals, params=cost)
+    gate_obj = make_gate(alg.gate, config) if alg.gate != "none" else None
+    return Stack(config, world, make_policy(alg.local, config, world), None, layer,
+                 gate_obj), goals
+
+
+def run_explore(spec: ExploreSpecIn, config: Config,
+                progress: Callable[[float, float], None] | None = None,
+                on_tick: Callable[[TickResult], None] | None = None) -> ExploreResult:
+    """Run one explore trial (callbacks as in :func:`~tacplan.experiments.trial.run_trial`).
+    Raises InputError for a bad spec or a course without egress."""
+    spec.check()
+    course = load_course(spec.course)
+    shortest = shortest_egress_m(course, config)
+    rng = np.random.default_rng(spec.seed)
+    sim_params = SimParams.from_dict(None)
+    robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
+    margin = config.rays.horizon_m + 0.5
+    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+    stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers)
+    alg = algorithm(spec.policy, spec.gate)
+    meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
+                          gate=alg.gate, planner=str(alg.planner), task="explore",
+                          lighting=spec.lighting, lux=f"{robot.lux:.3f}", laps="1")
+    sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
+        MemoryRecorder(meta)
+    rec = RunRecorder(sink, spec.record)
+    limit_s = spec.time_limit_s if spec.time_limit_s is not None else course.time_limit_s
+    egress, boundary = course.egress, course.boundary
+    history: deque[tuple[float, float, float]] = deque()
+    true_xy: list[tuple[float, float, float]] = []
+    odom_xy: list[tuple[float, float, float]] = []
+    end = "time_limit"
+    egress_t: float | None = None
+    t0: float | None = None
+    wall0 = time.perf_counter()
+    next_progress = 0.0
+    n_goals = 0
+    try:
+        rec.event(0.0, "start", f"explore {course.name} {spec.policy} {spec.lighting} seed "
+                                f"{spec.seed}")
+        while True:
+            samples = robot.read_samples()
+            state = robot.state()
+            t = state.t_s
+            t0 = t if t0 is None else t0
+            res = stack.tick(state, samples)
+            robot.send(res.command)
+            if on_tick is not None:
+                on_tick(res)
+            stack.plan_between_ticks(state)
+            # -- bookkeeping outside the timed tick --------------------------------------
+            tp = state.true_pose
+            rec.tactile(samples)
+            if res.update is not None:
+                rec.contacts(res.update.contacts)
+            rec.state(state)
+            rec.command(t, res.command)
+            if res.rays is not None and res.decision is not None:
+                rec.rays(t, res.rays, res.decision.costs, res.decision.index,
+                         state.odom.yaw_rad)
+            if res.limit is not None:
+                rec.speed_limit(t, res.limit)
+            if res.replan is not None:
+                rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
+                                       f"expansions {res.replan.time_ms:.2f} ms")
+            if res.new_path is not None:
+                rec.path(t, res.new_path)
+            while n_goals < len(goals.history):
+                _, gx, gy, gs = goals.history[n_goals]
+                rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
+                n_goals += 1
+            if rec.memory_due(t):
+                rec.memory(t, world.geometry, world.memory.values(),
+                           world.occupancy.probability())
+            rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
+            if res.fault is not None:
+                rec.fault(t, "exception", res.fault)
+            true_xy.append((t, tp.x_m, tp.y_m))
+            odom_xy.append((t, state.odom.x_m, state.odom.y_m))
+            here = np.array([[tp.x_m, tp.y_m]])
+            if point_in_polygon(here, egress)[0]:
+                rec.event(t, "finish", "egress reached")
+                end, egress_t = "egress", t
+                break
+            if state.body_contact:
+                rec.fault(t, "body_collision", f"at ({tp.x_m:.3f}, {tp.y_m:.3f})")
+                end = "body_collision"
+                break
+            if not point_in_polygon(here, boundary)[0]:
+                rec.fault(t, "left_course", f"at ({tp.x_m:.3f}, {tp.y_m:.3f})")
+                end = "left_course"
+                break
+            history.append((t, tp.x_m, tp.y_m))
+            while len(history) >= 2 and history[1][0] <= t - spec.stuck_window_s:
+                history.popleft()
+            t_old, x_old, y_old = history[0]
+            if (t - t_old >= spec.stuck_window_s and
+                    math.hypot(tp.x_m - x_old, tp.y_m - y_old) < spec.stuck_distance_m):
+                rec.fault(t, "stuck", f"moved < {spec.stuck_distance_m} m in "
+                                      f"{spec.stuck_window_s} s")
+                end = "stuck"
+                break
+            if t >= limit_s:
+                rec.event(t, "timeout", f"{limit_s:.0f} s")
+                break
+            if progress is not None and t >= next_progress:
+                progress(t, limit_s)
+                next_progress = t + 1.0
+    finally:
+        robot.close()
+        stack.close()
+        rec.close()
+    wall = time.perf_counter() - wall0
+    if spec.log_path is not None:
+        from tacplan.logs import read_log
+
+        data = read_log(spec.log_path)
+    else:
+        data = sink.data()
+    tspec = trial_spec(course, config, 1)
+    base = metrics_from_log(data, type(tspec)(limit_s, tspec.centre_line_length_m,
+                                              tspec.v_max_mps, tspec.omega_max_radps))
+    reached = egress_t is not None
+    g = world.geometry
+    explored = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2
+    ratio = (base.distance_m / shortest if reached and math.isfinite(shortest) and
+             shortest > 0 else None)
+    metrics = ExploreMetrics(base, reached,
+                             None if egress_t is None or t0 is None else egress_t - t0,
+                             shortest, ratio, explored, len(goals.history))
+    final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
+                                           "seed": spec.seed, "lighting": spec.lighting,
+                                           "task": "explore"})
+    return ExploreResult(spec, metrics, end, course, np.array(true_xy), np.array(odom_xy),
+                         final, spec.log_path, robot.lux, robot.sim_time_s, wall,
+                         np.array(goals.history).reshape(-1, 4))

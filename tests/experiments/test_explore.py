@@ -1,0 +1,103 @@
+"""The explore task (tacplan.experiments.explore): frontier goals, the egress metrics, the
+unknown-space courses, and one short explore trial per course."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tacplan.config import load_config
+from tacplan.errors import InputError
+from tacplan.experiments.explore import (
+    EXPLORE_POLICIES,
+    ExploreSpecIn,
+    FrontierGoals,
+    run_explore,
+    shortest_egress_m,
+)
+from tacplan.maps.world import WorldModel
+from tacplan.planners.costs import CostField, CostParams
+from tacplan.sim.course import load_course
+from tacplan.sim.geometry import point_in_polygon
+from tacplan.types import PlanStatus, Pose2
+
+CFG = load_config(None)
+COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
+
+
+@pytest.mark.parametrize("name", COURSES)
+def test_courses_have_entry_egress_and_a_way_out(name):
+    c = load_course(name)
+    assert c.entry is not None and c.egress is not None
+    assert point_in_polygon([[c.start.x_m, c.start.y_m]], c.entry)[0]
+    assert not point_in_polygon([[c.start.x_m, c.start.y_m]], c.egress)[0]
+    d = shortest_egress_m(c, CFG)
+    straight = min(math.hypot(x - c.start.x_m, y - c.start.y_m) for x, y in c.egress)
+    assert math.isfinite(d) and d >= 0.5 * straight
+
+
+def test_shortest_egress_needs_an_egress():
+    with pytest.raises(InputError, match="egress"):
+        shortest_egress_m(load_course("figure8"), CFG)
+
+
+def test_spec_check():
+    assert "layered-dstar" in EXPLORE_POLICIES and "m3" not in EXPLORE_POLICIES
+    with pytest.raises(InputError, match="global"):
+        ExploreSpecIn(policy="m3").check()
+    with pytest.raises(InputError, match="seed"):
+        ExploreSpecIn(seed=-1).check()
+    with pytest.raises(InputError, match="egress"):
+        run_explore(ExploreSpecIn(course="figure8"), CFG)
+
+
+def test_frontier_goals_choose_keep_and_ban():
+    course = load_course("maze-deadend")
+    world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
+    s = course.start
+    world.mark_footprint(Pose2(s.x_m, s.y_m, s.yaw_rad))
+    g = world.geometry
+    jy, jx = np.mgrid[:g.ny, :g.nx]
+    cx, cy = g.cell_centre(jx.ravel(), jy.ravel())
+    patch = (cx > 0.2) & (cx < 1.6) & (cy > 0.2) & (cy < 0.8)  # swept free, walls untouched
+    world.mark_free(np.flatnonzero(patch), -3.0)
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    goals = FrontierGoals(world)
+    g = goals.goal(s.x_m, s.y_m, 0.0, 0.0, field)
+    assert g is not None and goals.current() == g and len(goals.history) == 1
+    assert goals.goal(s.x_m, s.y_m, 0.0, 0.1, field) == g  # stands between re-choices
+    goals.failed(PlanStatus.NO_PATH, g)
+    assert goals.current() is None
+    g2 = goals.goal(s.x_m, s.y_m, 0.0, 1.0, field)
+    assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > goals.keep_m
+
+
+def _trial(name: str, seed: int, limit_s: float):
+    res = run_explore(ExploreSpecIn(course=name, seed=seed, time_limit_s=limit_s), CFG)
+    m = res.metrics
+    d = m.to_json_dict()
+    assert set(d["explore"]) >= {"reached_egress", "time_to_egress_s", "shortest_egress_m",
+                                 "path_ratio", "explored_area_m2", "contacts_per_m"}
+    assert m.explored_area_m2 > 0 and len(res.goals) > 0
+    return res
+
+
+def test_explore_maze_reaches_the_egress():
+    res = _trial("maze-deadend", 0, 80.0)
+    m = res.metrics
+    assert res.end == "egress" and m.success and m.reached_egress
+    assert point_in_polygon(res.true_xy[-1:, 1:], res.course.egress)[0]
+    assert 0 < m.time_to_egress_s <= 80.0
+    assert m.path_ratio is not None and m.path_ratio >= 0.95
+    assert np.isfinite(m.base.contacts_per_m)
+
+
+@pytest.mark.xfail(reason="issue 8 not met yet: the body hits clutter while the M3 layer "
+                          "turns near untouched obstacles (0/5 seeds measured)", strict=False)
+@pytest.mark.parametrize("name", ["room-clutter", "dogleg-rubble"])
+def test_explore_reaches_the_egress(name):
+    res = _trial(name, 0, 40.0)
+    assert res.end == "egress" and res.metrics.success

@@ -1,0 +1,181 @@
+"""Frontier detection, clustering, the distance field and the score
+(tacplan.planners.frontiers) against brute-force loops and the A* oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tacplan.errors import InputError
+from tacplan.maps.grid import GridGeometry
+from tacplan.maps.occupancy import FREE, OCCUPIED, UNKNOWN
+from tacplan.planners.astar import AStarPlanner
+from tacplan.planners.costs import CostField, CostParams
+from tacplan.planners.frontiers import (
+    FrontierParams,
+    distance_field,
+    find_frontiers,
+    frontier_clusters,
+    frontier_mask,
+    information_gain,
+    known_window,
+    score,
+)
+from tacplan.types import PlanStatus
+
+
+def random_state(rng: np.random.Generator, ny: int, nx: int) -> np.ndarray:
+    return rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], dtype=np.int8), size=(ny, nx),
+                      p=[0.5, 0.15, 0.35])
+
+
+def brute_mask(st: np.ndarray) -> np.ndarray:
+    ny, nx = st.shape
+    out = np.zeros(st.shape, dtype=bool)
+    for y in range(ny):
+        for x in range(nx):
+            if st[y, x] != FREE:
+                continue
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    yy, xx = y + dy, x + dx
+                    if (dy or dx) and 0 <= yy < ny and 0 <= xx < nx and st[yy, xx] == UNKNOWN:
+                        out[y, x] = True
+    return out
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_frontier_mask_equals_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    st = random_state(rng, int(rng.integers(1, 30)), int(rng.integers(1, 30)))
+    np.testing.assert_array_equal(frontier_mask(st), brute_mask(st))
+
+
+def test_frontier_mask_edges():
+    st = np.full((4, 5), FREE, dtype=np.int8)
+    assert not frontier_mask(st).any()  # off-grid is not unknown
+    st[0, 0] = UNKNOWN
+    assert frontier_mask(st).sum() == 3
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clusters_partition_the_mask_by_component_and_tile(seed):
+    rng = np.random.default_rng(seed)
+    st = random_state(rng, 40, 50)
+    g = GridGeometry(0.1, 0.0, 0.0, 50, 40)
+    mask = frontier_mask(st)
+    labels, k = frontier_clusters(mask, g, tile_m=0.5)
+    np.testing.assert_array_equal(labels > 0, mask)
+    assert set(np.unique(labels[labels > 0])) == set(range(1, k + 1))
+    from scipy import ndimage
+    comp, _ = ndimage.label(mask, structure=np.ones((3, 3)))
+    for lab in range(1, k + 1):
+        iy, ix = np.nonzero(labels == lab)
+        assert len(set(comp[iy, ix])) == 1  # within one component
+        assert len(set(zip(iy // 5, ix // 5, strict=True))) == 1  # within one tile
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_distance_field_equals_astar_costs(seed):
+    rng = np.random.default_rng(seed)
+    ny, nx = 18, 22
+    st = rng.choice(np.array([FREE, OCCUPIED], dtype=np.int8), size=(ny, nx), p=[0.8, 0.2])
+    mem = rng.exponential(0.5, size=(ny, nx)) * (rng.random((ny, nx)) < 0.3)
+    g = GridGeometry(0.05, 0.0, 0.0, nx, ny)
+    st[0, 0] = FREE
+    field = CostField(g, st, mem, CostParams(memory_weight=2.0))
+    d = distance_field(field, (0.025, 0.025))
+    astar = AStarPlanner(field)
+    for _ in range(15):
+        ix, iy = int(rng.integers(nx)), int(rng.integers(ny))
+        res = astar.plan((0.025, 0.025), field.cell_centre(ix, iy))
+        if res.status is PlanStatus.OK:
+            assert d[iy, ix] == pytest.approx(res.cost, rel=1e-6, abs=1e-9)
+        else:
+            assert not math.isfinite(d[iy, ix])
+
+
+def test_distance_field_window_and_lethal_start():
+    g = GridGeometry(0.05, 0.0, 0.0, 40, 30)
+    st = np.full(g.shape, FREE, dtype=np.int8)
+    st[10, 12] = OCCUPIED  # the start lies within the inflation of this cell
+    field = CostField(g, st, params=CostParams(inflation_m=0.1))
+    start = field.cell_centre(13, 10)
+    assert field.lethal[10, 13]
+    d = distance_field(field, start)
+    assert math.isfinite(d[10, 30])  # the robot can leave a lethal start
+    win = (slice(5, 20), slice(8, 35))
+    dw = distance_field(field, start, window=win)
+    assert np.isinf(dw[0, 0]) and dw[10, 30] >= d[10, 30] - 1e-12
+    with pytest.raises(InputError):
+        distance_field(field, start, window=(slice(0, 3), slice(0, 3)))
+
+
+def test_known_window_holds_the_known_cells_and_start():
+    g = GridGeometry(0.1, 0.0, 0.0, 30, 20)
+    st = np.full(g.shape, UNKNOWN, dtype=np.int8)
+    st[5:8, 10:12] = FREE
+    rows, cols = known_window(st, g, (0.05, 1.95), 0.2)
+    assert rows == slice(3, 20) and cols == slice(0, 14)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_information_gain_equals_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    st = random_state(rng, 25, 30)
+    g = GridGeometry(0.05, 1.0, -2.0, 30, 25)
+    ix = rng.integers(0, 30, 10)
+    iy = rng.integers(0, 25, 10)
+    got = information_gain(st, g, ix, iy, 0.17)
+    for k in range(10):
+        n = sum(1 for y in range(25) for x in range(30)
+                if st[y, x] == UNKNOWN and (x - ix[k]) ** 2 + (y - iy[k]) ** 2
+                <= (0.17 / 0.05) ** 2)
+        assert got[k] == pytest.approx(n * 0.05 ** 2)
+
+
+def test_score_properties():
+    d = np.array([0.0, 0.5, 1.0, 2.0, np.inf])
+    u = score(d, 1.0, 0.5)
+    assert np.all(np.diff(u[:4]) < 0) and u[4] == 0.0  # farther is worse; unreachable 0
+    assert score(1.0, 2.0, 0.5) > score(1.0, 1.0, 0.5)  # more gain is better
+    assert score(0.0, 1.0, 0.5) == pytest.approx(2.0)  # finite next to the robot
+    with pytest.raises(InputError):
+        FrontierParams(d0_m=0.0)
+
+
+def corridor():
+    """A 3 x 1 m corridor known up to x = 1 m; walls touched at y = 0 and 1."""
+    g = GridGeometry(0.05, 0.0, 0.0, 60, 20)
+    st = np.full(g.shape, UNKNOWN, dtype=np.int8)
+    st[1:19, 0:20] = FREE
+    st[0, 0:20] = OCCUPIED
+    st[19, 0:20] = OCCUPIED
+    return g, st
+
+
+def test_find_frontiers_scored_reachable_and_clear():
+    g, st = corridor()
+    field = CostField(g, st, params=CostParams(inflation_m=0.1, unknown_policy="cost",
+                                               unknown_cost=2.0))
+    params = FrontierParams(clearance_m=0.2)
+    found = find_frontiers(st, field, (0.3, 0.5), params)
+    assert found
+    assert [f.score for f in found] == sorted((f.score for f in found), reverse=True)
+    mask = frontier_mask(st)
+    for f in found:
+        assert mask[f.iy, f.ix]
+        assert params.min_distance_m <= f.distance_m < math.inf
+        assert min(f.y_m, 1.0 - f.y_m) >= 0.2  # clear of the touched walls
+        assert f.gain_m2 > 0
+        assert f.score == pytest.approx(f.gain_m2 / (params.d0_m + f.distance_m))
+    best = found[0]
+    assert best.x_m == pytest.approx(0.975)  # the open end of the corridor
+
+
+def test_find_frontiers_none_when_all_known():
+    g = GridGeometry(0.05, 0.0, 0.0, 10, 10)
+    st = np.full(g.shape, FREE, dtype=np.int8)
+    assert find_frontiers(st, CostField(g, st), (0.2, 0.2)) == []
