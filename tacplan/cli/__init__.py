@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "tacplan.cli.run_cmd",
     "tacplan.cli.replan_cmd",
     "tacplan.cli.compare_cmd",
+    "tacplan.cli.eleven_cmd",
 ]
 
 
