@@ -33,3 +33,7 @@ class GeometryError(TacplanError):
 
 class FrameError(TacplanError):
     """Raised when a wire frame cannot be encoded (a field out of range for its encoding)."""
+
+
+class TransportError(TacplanError):
+    """Raised when a transport cannot be opened, or is used after it was closed."""

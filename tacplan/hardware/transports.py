@@ -41,16 +41,12 @@ import time
 import tty
 from typing import Protocol, runtime_checkable
 
-from tacplan.errors import TacplanError
+from tacplan.errors import TransportError
 
 log = logging.getLogger(__name__)
 
 MAX_DATAGRAM = 2048
 """Largest datagram :class:`UdpTransport` reads (the biggest tacplan frame is 181 bytes)."""
-
-
-class TransportError(TacplanError):
-    """Raised when a transport cannot be opened, or is used after it was closed."""
 
 
 @runtime_checkable
