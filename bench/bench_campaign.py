@@ -9,7 +9,11 @@
     cell, a 60-trial cell twice: 22 trials a block) through the same pool; wall time
     measured and extrapolated × 30 / blocks to the whole campaign.
 
-Target (issue 6): ``paper`` ≤ 15 min on this 2-core machine. Wall-clock figures on a shared
+(d) with ``--ray``: the same slice on the Ray executor (a local cluster) with 1 and with 2
+    workers, and the speed-up (cluster start-up included, as a user would see it).
+
+Targets (issue 6): ``paper`` ≤ 15 min on this 2-core machine; Ray with 2 workers ≥ 1.7×
+faster than with 1. Wall-clock figures on a shared
 machine include other processes' load; the load average is printed with the results.
 
 Run: ``.venv/bin/python bench/bench_campaign.py [--blocks 1] [--workers 2]`` (≈ 2–4 min).
@@ -22,7 +26,6 @@ import os
 import resource
 import tempfile
 import time
-from collections import Counter
 
 from tacplan.experiments import campaign as C
 from tacplan.experiments.trial import TrialSpecIn, run_trial
@@ -50,20 +53,22 @@ def main() -> None:
     ap.add_argument("--blocks", type=int, default=1, help="paper blocks in (c) (0 = skip)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-quick", action="store_true")
+    ap.add_argument("--skip-cells", action="store_true", help="skip (a)")
+    ap.add_argument("--ray", action="store_true", help="(d): Ray with 1 and 2 workers")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()}  cores: {os.cpu_count()}")
     paper = C.load_design("paper")
     n = {(c.algorithm, c.lighting): c.trials for c in paper.cells}
 
-    costs = per_trial_costs(paper)
-    print("(a) one trial per cell, seed 0 (CPU s / wall s):")
-    by_alg: Counter[str] = Counter()
-    for (a, t), (cpu, wall) in costs.items():
-        by_alg[a] += cpu
-        print(f"    {a:7s} {t:8s} {cpu:5.2f} / {wall:5.2f}   × {n[(a, t)]}")
-    cpu_total = sum(costs[k][0] * n[k] for k in n)
-    print(f"    paper CPU total ≈ {cpu_total:.0f} s → ideal wall on {args.workers} workers "
-          f"{cpu_total / args.workers / 60:.1f} min (mean {cpu_total / 660:.2f} s per trial)")
+    if not args.skip_cells:
+        costs = per_trial_costs(paper)
+        print("(a) one trial per cell, seed 0 (CPU s / wall s):")
+        for (a, t), (cpu, wall) in costs.items():
+            print(f"    {a:7s} {t:8s} {cpu:5.2f} / {wall:5.2f}   × {n[(a, t)]}")
+        cpu_total = sum(costs[k][0] * n[k] for k in n)
+        print(f"    paper CPU total ≈ {cpu_total:.0f} s → ideal wall on {args.workers} "
+              f"workers {cpu_total / args.workers / 60:.1f} min (mean {cpu_total / 660:.2f} s "
+              f"per trial)")
 
     if not args.skip_quick:
         quick = C.load_design("quick")
@@ -86,6 +91,17 @@ def main() -> None:
         print(f"(c) paper blocks 0..{args.blocks - 1}: {len(rows)} trials ({failed} failed) "
               f"in {wall:.1f} s wall ({cpu:.1f} s workers' CPU) → 660 trials ≈ "
               f"{wall * paper.blocks / args.blocks / 60:.1f} min on {args.workers} workers")
+    if args.ray:
+        sched = [t for t in paper.schedule() if t.block < max(args.blocks, 1)]
+        jobs = [C.CampaignJob(t, paper.laps, paper.config_toml, paper.config_digest())
+                for t in sched]
+        walls = {}
+        for w in (1, 2):
+            w0 = time.perf_counter()
+            rows = list(C.make_executor("ray", w).run(jobs))
+            walls[w] = time.perf_counter() - w0
+            print(f"(d) ray, {w} worker(s): {len(rows)} trials in {walls[w]:.1f} s")
+        print(f"    speed-up 2 vs 1 workers: {walls[1] / walls[2]:.2f}×")
     print(f"load average after: {os.getloadavg()}")
 
 

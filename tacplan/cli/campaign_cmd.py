@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from tacplan.errors import TacplanError
 from tacplan.experiments import campaign as camp
 
 
@@ -21,12 +22,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="shipped design or a design TOML (default quick; format in "
                         "docs/campaign.md)")
     c.add_argument("--executor", default="local", choices=tuple(camp.EXECUTORS),
-                   help="where trials run (default local: a process pool)")
-    c.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+                   help="where trials run: local (default, a process pool) or ray (the "
+                        "ray extra: a local cluster, or --ray-address)")
+    c.add_argument("--workers", type=int, default=2,
+                   help="processes, or CPUs of a local Ray cluster (default 2)")
+    c.add_argument("--ray-address", metavar="ADDR",
+                   help="an existing Ray cluster for --executor ray (e.g. ray://host:10001)")
     c.add_argument("--out", metavar="DIR",
                    help="results folder (default out/campaign/<design name>)")
     c.add_argument("--resume", action="store_true",
                    help="continue the campaign in --out: run only the trials without a row")
+    c.add_argument("--retry-failed", action="store_true",
+                   help="with --resume: run the failed trials again (their rows are replaced)")
     c.add_argument("--logs", default="none", choices=camp.LOG_MODES,
                    help="MCAP logs: none, sample (replicate 0 of each cell) or all")
     c.add_argument("--config", metavar="FILE",
@@ -78,9 +85,13 @@ class Progress:
 
 def _campaign(args: argparse.Namespace) -> int:
     design = camp.load_design(args.design, args.config)
-    executor = camp.make_executor(args.executor, args.workers)
+    executor = camp.make_executor(args.executor, args.workers, args.ray_address)
     out = Path(args.out) if args.out else camp.default_out_dir(design)
+    if args.retry_failed and not args.resume:
+        raise TacplanError("--retry-failed needs --resume")
     have = camp.check_out_dir(out, design, args.resume)  # before any trial, nothing written
+    if args.retry_failed:
+        have = [r for r in have if r.get("status") != "failed"]
     n_cells = len(design.cells)
     print(f"campaign {design.name!r} (digest {design.digest()}): {n_cells} cells, "
           f"{design.total_trials} trials in {design.blocks} blocks, base seed "
@@ -92,7 +103,7 @@ def _campaign(args: argparse.Namespace) -> int:
             print(f"  {t.order:4d}  block {t.block:3d}  {t.key:40s} seed {t.seed} {mark}")
         return 0
     res = camp.run_campaign(design, out, executor, resume=args.resume, logs=args.logs,
-                            progress=Progress(len(have)))
+                            progress=Progress(len(have)), retry_failed=args.retry_failed)
     done = res.skipped + res.ran
     per = res.wall_s / res.ran if res.ran else math.nan
     print(f"{done}/{res.total} trials recorded ({res.ran} this run, {res.failed} failed); "

@@ -26,7 +26,10 @@ raises becomes a row with ``status = "failed"`` and its ``error``; the campaign 
 ``resume`` runs only the keys without a row, so a killed campaign loses at most the trials in
 flight and repeats none.
 
-**Executors** conform to :class:`Executor` and are picked by name from :data:`EXECUTORS`.
+**Executors** conform to :class:`Executor` and are picked by name from :data:`EXECUTORS`:
+``local`` (:class:`LocalExecutor`, a process pool) and ``ray`` (:class:`RayExecutor`, the
+optional ``ray`` extra). Both run :func:`run_campaign_job` on the same jobs, so a design gives
+the same rows on either (:data:`DETERMINISTIC_COLUMNS`: all but the timing columns).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
@@ -73,6 +76,10 @@ ROW_COLUMNS: tuple[str, ...] = (
     "config_digest", "status", "error", "end", "lux", "success", *METRIC_KEYS,
     "contact_onsets", "faults", "sim_time_s", "wall_time_s", "log",
 )
+#: The columns that depend only on the design (not on the machine's speed or load).
+DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
+    c for c in ROW_COLUMNS if c not in ("latency_p50_ms", "latency_p95_ms", "latency_p99_ms",
+                                        "cpu_share", "wall_time_s", "log"))
 MANIFEST = "campaign.json"
 ROWS_CSV = "rows.csv"
 ROWS_PARQUET = "rows.parquet"
@@ -439,21 +446,83 @@ class LocalExecutor:
                 for fut in done:
                     job = running.pop(fut)
                     try:
-                        yield fut.result()
+                        row = fut.result()
                     except Exception as exc:
                         raise TacplanError(f"worker died running {job.trial.key}: "
                                            f"{type(exc).__name__}: {exc}") from exc
+                    yield row
 
 
-#: Executors by name (the CLI's ``--executor`` choices).
-EXECUTORS: dict[str, Callable[[int], Executor]] = {"local": LocalExecutor}
+@dataclass(slots=True)
+class RayExecutor:
+    """Trials as Ray tasks (one CPU each) — ``ray.init(address=address)`` on an existing
+    cluster, or a local cluster of ``workers`` CPUs when ``address`` is None (shut down again
+    at the end). At most ``2 × workers`` tasks are in flight. The rows are those of the local
+    executor: the same :func:`run_campaign_job` runs on the same plain-data jobs. Raises
+    InputError when ray is not installed (the ``ray`` extra)."""
+
+    workers: int = 2
+    address: str | None = None
+    name: str = field(default="ray", init=False)
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise InputError(f"--workers {self.workers}: must be >= 1")
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise InputError("--executor ray needs Ray: pip install 'tacplan[ray]'") from None
+
+    def run(self, jobs: Sequence[CampaignJob]) -> Iterator[dict[str, Any]]:
+        """Yield one row per job as each finishes."""
+        import ray
+
+        started = not ray.is_initialized()
+        if started:
+            if self.address is None:
+                ray.init(num_cpus=self.workers, include_dashboard=False,
+                         log_to_driver=False, configure_logging=False)
+            else:
+                ray.init(address=self.address, log_to_driver=False,
+                         configure_logging=False)
+        try:
+            task = ray.remote(num_cpus=1, max_retries=0)(run_campaign_job)
+            todo = list(jobs)[::-1]
+            running: dict[Any, CampaignJob] = {}
+            while todo or running:
+                while todo and len(running) < 2 * self.workers:
+                    job = todo.pop()
+                    running[task.remote(job)] = job
+                done, _ = ray.wait(list(running), num_returns=1)
+                for ref in done:
+                    job = running.pop(ref)
+                    try:
+                        row = ray.get(ref)
+                    except Exception as exc:
+                        raise TacplanError(f"ray task died running {job.trial.key}: "
+                                           f"{type(exc).__name__}: {exc}") from exc
+                    yield row
+        finally:
+            if started:
+                ray.shutdown()
 
 
-def make_executor(name: str, workers: int) -> Executor:
-    """The executor called ``name``. Raises InputError for an unknown name or workers < 1."""
+#: Executors by name (the CLI's ``--executor`` choices): ``factory(workers, address)``.
+EXECUTORS: dict[str, Callable[[int, str | None], Executor]] = {
+    "local": lambda workers, address: LocalExecutor(workers),
+    "ray": RayExecutor,
+}
+
+
+def make_executor(name: str, workers: int, address: str | None = None) -> Executor:
+    """The executor called ``name`` (``address``: a Ray cluster, ray only). Raises
+    InputError for an unknown name, workers < 1, an address for the local executor, or ray
+    not installed."""
     if name not in EXECUTORS:
         raise InputError(f"--executor {name!r}: must be one of {', '.join(EXECUTORS)}")
-    return EXECUTORS[name](workers)
+    if address is not None and name != "ray":
+        raise InputError(f"--ray-address needs --executor ray (got --executor {name})")
+    return EXECUTORS[name](workers, address)
 
 
 # ----------------------------------------------------------------------------- results
@@ -558,12 +627,13 @@ def _write_parquet(csv_path: Path, out: Path) -> str | None:
 def run_campaign(design: Design, out: str | Path, executor: Executor, resume: bool = False,
                  logs: str = "none",
                  progress: Callable[[int, int, int, float], None] | None = None,
-                 ) -> CampaignResult:
+                 retry_failed: bool = False) -> CampaignResult:
     """Run (or with ``resume`` continue) ``design`` into ``out``.
 
     Checks the folder first (:func:`check_out_dir`), writes ``campaign.json``,
     ``design.toml`` and ``config.toml``, then runs the keys that have no row yet in schedule
-    order; each finished trial's row lands in ``rows.csv`` atomically.
+    order; each finished trial's row lands in ``rows.csv`` atomically. With
+    ``retry_failed`` (and ``resume``) the failed rows are run again and replaced.
     ``progress(done, total, failed, elapsed_s)`` after each trial (``done`` counts rows
     already there). Raises InputError for a bad folder or ``logs`` mode before any trial.
     """
@@ -571,6 +641,8 @@ def run_campaign(design: Design, out: str | Path, executor: Executor, resume: bo
     if logs not in LOG_MODES:
         raise InputError(f"--logs {logs!r}: must be one of {', '.join(LOG_MODES)}")
     have = check_out_dir(out, design, resume)
+    if retry_failed:
+        have = [r for r in have if r.get("status") != "failed"]
     schedule = design.schedule()
     rows: dict[str, dict[str, Any]] = {r["key"]: dict(r) for r in have}
     order_of = {t.key: t.order for t in schedule}
@@ -632,9 +704,3 @@ def default_out_dir(design: Design) -> Path:
     """``out/campaign/<design name>``."""
     return Path("out") / "campaign" / design.name
 
-
-def with_trials(design: Design, trials: int) -> Design:
-    """``design`` with every cell's trial count set to ``trials`` (blocks capped to it)."""
-    cells = tuple(replace(c, trials=_count(trials, "with_trials", "trials"))
-                  for c in design.cells)
-    return replace(design, cells=cells, blocks=min(design.blocks, trials))

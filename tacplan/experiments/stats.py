@@ -484,7 +484,7 @@ def summary_text(doc: dict[str, Any]) -> str:
                          f"{_g(t['f'])}  p = {_g(t['p'])}{gg}  partial eta² = "
                          f"{_g(t['partial_eta_sq'])}")
     for t in (doc.get("tost_m3_cbv") or {}).get("tests", []):
-        if t["label"].split(" ", 2)[-1].startswith("rate_of_advance"):
+        if "rate_of_advance" in t["label"]:
             lines.append(f"  TOST {t['label']}: diff {_g(t['diff'])} in [{_g(t['low'])}, "
                          f"{_g(t['upp'])}]? p = {_g(t['p'])} → "
                          f"{'equivalent' if t['equivalent'] else 'not shown equivalent'}")

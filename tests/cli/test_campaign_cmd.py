@@ -86,8 +86,8 @@ def test_bad_design_file_and_foreign_folder(tmp_path, capsys):
 
 def test_executor_choices_are_only_the_implemented_ones(capsys):
     with pytest.raises(SystemExit):
-        run(capsys, "campaign", "--executor", "ray")
-    assert "invalid choice: 'ray'" in capsys.readouterr().err
+        run(capsys, "campaign", "--executor", "slurm")
+    assert "invalid choice: 'slurm'" in capsys.readouterr().err
 
 
 def test_progress_line_eta_from_this_runs_rate():

@@ -214,6 +214,15 @@ def test_failing_trial_is_a_failed_row_and_the_campaign_goes_on(tmp_path, monkey
     assert rows["m1"]["error"].startswith("RuntimeError: tentacle snapped")
     assert rows["m1"]["rate_of_advance_mps"] == "" and rows["m1"]["success"] == "false"
     assert rows["m3"]["status"] == "ok"
+    monkeypatch.setattr(C, "run_trial", real)
+    again = C.run_campaign(d, tmp_path / "out", C.LocalExecutor(1), resume=True)
+    assert again.ran == 0  # a failed row is a recorded trial
+    again = C.run_campaign(d, tmp_path / "out", C.LocalExecutor(1), resume=True,
+                           retry_failed=True)
+    assert again.ran == 1 and again.failed == 0
+    rows = read(tmp_path / "out" / C.ROWS_CSV)
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert rows[0]["order"] == "0" and rows[1]["order"] == "1"
 
 
 def test_out_folder_of_another_design_or_not_resumed_is_refused_untouched(tmp_path):
@@ -239,8 +248,10 @@ def test_out_folder_of_another_design_or_not_resumed_is_refused_untouched(tmp_pa
         C.run_campaign(d, tmp_path / "x", C.LocalExecutor(1), logs="some")
     with pytest.raises(InputError, match="--workers"):
         C.LocalExecutor(0)
-    with pytest.raises(InputError, match="--executor 'ray'"):
-        C.make_executor("ray", 2)
+    with pytest.raises(InputError, match="--executor 'slurm'"):
+        C.make_executor("slurm", 2)
+    with pytest.raises(InputError, match="--ray-address needs --executor ray"):
+        C.make_executor("local", 2, "ray://x:1")
     # resuming a complete campaign runs nothing and keeps the rows
     res = C.run_campaign(d, out, C.LocalExecutor(1), resume=True)
     assert res.ran == 0 and res.skipped == 1
@@ -294,3 +305,23 @@ def test_resume_after_kill_runs_every_key_exactly_once(tmp_path):
         assert kept[r["key"]] == r
     man = json.loads((out / C.MANIFEST).read_text())
     assert len(man["runs"]) == 2 and man["runs"][1]["resumed"] and man["complete"]
+
+
+def _deterministic(rows):
+    return [{k: r[k] for k in C.DETERMINISTIC_COLUMNS} for r in rows]
+
+
+def test_same_rows_in_process_on_a_pool_and_on_ray(tmp_path):
+    """The same design gives the same rows (all but the timing columns) on every executor."""
+    d = C.load_design(tiny_design(tmp_path, trials=1, lighting=("dark",)))
+    one = C.run_campaign(d, tmp_path / "one", C.LocalExecutor(1))
+    pool = C.run_campaign(d, tmp_path / "pool", C.LocalExecutor(2))
+    assert one.ran == pool.ran == 2
+    ref = _deterministic(read(tmp_path / "one" / C.ROWS_CSV))
+    assert _deterministic(read(tmp_path / "pool" / C.ROWS_CSV)) == ref
+    pytest.importorskip("ray")
+    ray = C.run_campaign(d, tmp_path / "ray", C.make_executor("ray", 2))
+    assert ray.ran == 2 and ray.failed == 0
+    assert _deterministic(read(tmp_path / "ray" / C.ROWS_CSV)) == ref
+    man = json.loads((tmp_path / "ray" / C.MANIFEST).read_text())
+    assert man["runs"][0]["executor"] == "ray"

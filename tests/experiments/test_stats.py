@@ -267,7 +267,9 @@ def test_analyse_reports_what_it_cannot_compute():
     doc = S.analyse(synthetic(rng))
     assert doc["anova_rate_of_advance"]["method"] == "AnovaRM"
     assert doc["tost_m3_cbv"]["tests"] and len(doc["success"]) == 6
-    assert "anova" in S.summary_text(doc).lower() or "AnovaRM" in S.summary_text(doc)
+    text = S.summary_text(doc)
+    assert "AnovaRM" in text and "p_GG" in text
+    assert "TOST m3 vs cbv rate_of_advance indoor" in text
     tiny = S.analyse(frame({("m1", "dark"): [0.2]}))
     assert "anova_rate_of_advance" in tiny["errors"] and "tost_m3_cbv" in tiny["errors"]
 
