@@ -98,8 +98,9 @@ def _campaign(args: argparse.Namespace) -> int:
           f"{design.base_seed}, config {design.config_digest()}; {len(have)} already done; "
           f"{executor.name} executor, {executor.workers} worker(s) → {out}/")
     if args.dry_run:
+        done_keys = {r["key"] for r in have}
         for t in design.schedule():
-            mark = "done" if t.key in {r["key"] for r in have} else ""
+            mark = "done" if t.key in done_keys else ""
             print(f"  {t.order:4d}  block {t.block:3d}  {t.key:40s} seed {t.seed} {mark}")
         return 0
     res = camp.run_campaign(design, out, executor, resume=args.resume, logs=args.logs,
