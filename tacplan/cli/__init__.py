@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "tacplan.cli.replan_cmd",
     "tacplan.cli.compare_cmd",
     "tacplan.cli.eleven_cmd",
+    "tacplan.cli.campaign_cmd",
 ]
 
 
