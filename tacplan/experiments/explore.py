@@ -33,7 +33,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -44,7 +43,13 @@ import numpy as np
 from tacplan.config import Config
 from tacplan.errors import InputError
 from tacplan.experiments.metrics import TrialMetrics, metrics_from_log
-from tacplan.experiments.trial import LIGHTING, trial_spec
+from tacplan.experiments.trial import (
+    LIGHTING,
+    StuckDetector,
+    read_back,
+    record_tick,
+    trial_spec,
+)
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
@@ -318,7 +323,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     rec = RunRecorder(sink, spec.record)
     limit_s = spec.time_limit_s if spec.time_limit_s is not None else course.time_limit_s
     egress, boundary = course.egress, course.boundary
-    history: deque[tuple[float, float, float]] = deque()
+    stuck = StuckDetector(spec.stuck_window_s, spec.stuck_distance_m)
     true_xy: list[tuple[float, float, float]] = []
     odom_xy: list[tuple[float, float, float]] = []
     end = "time_limit"
@@ -342,31 +347,11 @@ def run_explore(spec: ExploreSpecIn, config: Config,
             stack.plan_between_ticks(state)
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose
-            rec.tactile(samples)
-            if res.update is not None:
-                rec.contacts(res.update.contacts)
-            rec.state(state)
-            rec.command(t, res.command)
-            if res.rays is not None and res.decision is not None:
-                rec.rays(t, res.rays, res.decision.costs, res.decision.index,
-                         state.odom.yaw_rad)
-            if res.limit is not None:
-                rec.speed_limit(t, res.limit)
-            if res.replan is not None:
-                rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
-                                       f"expansions {res.replan.time_ms:.2f} ms")
-            if res.new_path is not None:
-                rec.path(t, res.new_path)
+            record_tick(rec, world, state, samples, res)
             while n_goals < len(goals.history):
                 _, gx, gy, gs = goals.history[n_goals]
                 rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
                 n_goals += 1
-            if rec.memory_due(t):
-                rec.memory(t, world.geometry, world.memory.values(),
-                           world.occupancy.probability())
-            rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
-            if res.fault is not None:
-                rec.fault(t, "exception", res.fault)
             true_xy.append((t, tp.x_m, tp.y_m))
             odom_xy.append((t, state.odom.x_m, state.odom.y_m))
             here = np.array([[tp.x_m, tp.y_m]])
@@ -382,12 +367,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
                 rec.fault(t, "left_course", f"at ({tp.x_m:.3f}, {tp.y_m:.3f})")
                 end = "left_course"
                 break
-            history.append((t, tp.x_m, tp.y_m))
-            while len(history) >= 2 and history[1][0] <= t - spec.stuck_window_s:
-                history.popleft()
-            t_old, x_old, y_old = history[0]
-            if (t - t_old >= spec.stuck_window_s and
-                    math.hypot(tp.x_m - x_old, tp.y_m - y_old) < spec.stuck_distance_m):
+            if stuck.update(t, tp.x_m, tp.y_m):
                 rec.fault(t, "stuck", f"moved < {spec.stuck_distance_m} m in "
                                       f"{spec.stuck_window_s} s")
                 end = "stuck"
@@ -403,12 +383,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
         stack.close()
         rec.close()
     wall = time.perf_counter() - wall0
-    if spec.log_path is not None:
-        from tacplan.logs import read_log
-
-        data = read_log(spec.log_path)
-    else:
-        data = sink.data()
+    data = read_back(spec.log_path, sink)
     tspec = trial_spec(course, config, 1)
     base = metrics_from_log(data, type(tspec)(limit_s, tspec.centre_line_length_m,
                                               tspec.v_max_mps, tspec.omega_max_radps))

@@ -28,7 +28,15 @@ from tacplan.config import Config
 from tacplan.errors import InputError
 from tacplan.experiments.metrics import TrialMetrics, TrialSpec, metrics_from_log
 from tacplan.local.protocol import CameraDetections
-from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
+from tacplan.logs import (
+    LogData,
+    McapRecorder,
+    MemoryRecorder,
+    RecordOptions,
+    RunMeta,
+    RunRecorder,
+    read_log,
+)
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
 from tacplan.maps.world import WorldModel
@@ -37,6 +45,7 @@ from tacplan.sim.course import Course, load_course
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.sim.route import PurePursuit, RouteTracker
 from tacplan.stack import ALGORITHMS, Stack, TickResult, algorithm
+from tacplan.types import RobotState, TactileSample
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +107,61 @@ def trial_spec(course: Course, config: Config, laps: int) -> TrialSpec:
                      omega_max_radps=config.robot.omega_max_radps)
 
 
+class StuckDetector:
+    """``stuck``: the true position moved less than ``distance_m`` over the last
+    ``window_s`` seconds (needs a full window of history)."""
+
+    def __init__(self, window_s: float, distance_m: float) -> None:
+        self.window_s = window_s
+        self.distance_m = distance_m
+        self._history: deque[tuple[float, float, float]] = deque()
+
+    def update(self, t_s: float, x_m: float, y_m: float) -> bool:
+        """Add a position; True when the robot is stuck at ``t_s``."""
+        h = self._history
+        h.append((t_s, x_m, y_m))
+        while len(h) >= 2 and h[1][0] <= t_s - self.window_s:
+            h.popleft()
+        t_old, x_old, y_old = h[0]
+        return (t_s - t_old >= self.window_s and
+                math.hypot(x_m - x_old, y_m - y_old) < self.distance_m)
+
+
+def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
+                samples: list[TactileSample], res: TickResult) -> None:
+    """Record what every task logs for one tick: samples, contacts, odometry and truth,
+    the command, the rays and their costs, the speed limit, replans and new paths, the
+    memory grid when due, the tick timing and any fault."""
+    t = state.t_s
+    rec.tactile(samples)
+    if res.update is not None:
+        rec.contacts(res.update.contacts)
+    rec.state(state)
+    rec.command(t, res.command)
+    if res.rays is not None and res.decision is not None:
+        rec.rays(t, res.rays, res.decision.costs, res.decision.index, state.odom.yaw_rad)
+    if res.limit is not None:
+        rec.speed_limit(t, res.limit)
+    if res.replan is not None:
+        rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
+                               f"expansions {res.replan.time_ms:.2f} ms")
+    if res.new_path is not None:
+        rec.path(t, res.new_path)
+    if rec.memory_due(t):
+        rec.memory(t, world.geometry, world.memory.values(), world.occupancy.probability())
+    rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
+    if res.fault is not None:
+        rec.fault(t, "exception", res.fault)
+
+
+def read_back(log_path: Path | None, sink: McapRecorder | MemoryRecorder) -> LogData:
+    """The finished run's log: read from the MCAP file, or the in-memory recorder's."""
+    if log_path is not None:
+        return read_log(log_path)
+    assert isinstance(sink, MemoryRecorder)
+    return sink.data()
+
+
 def run_trial(spec: TrialSpecIn, config: Config,
               progress: Callable[[float, float], None] | None = None,
               on_tick: Callable[[TickResult], None] | None = None) -> TrialResult:
@@ -129,7 +193,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
     limit_s = course.time_limit_s * spec.laps
     cam_x = sim_params.camera.mount_x_m
     wants_camera = spec.policy == "cbv"
-    history: deque[tuple[float, float, float]] = deque()
+    stuck = StuckDetector(spec.stuck_window_s, spec.stuck_distance_m)
     true_xy: list[tuple[float, float, float]] = []
     odom_xy: list[tuple[float, float, float]] = []
     end = "time_limit"
@@ -155,30 +219,10 @@ def run_trial(spec: TrialSpecIn, config: Config,
             tp = state.true_pose
             ref = reference.command(tp)
             status = tracker.update(tp.x_m, tp.y_m)
-            rec.tactile(samples)
-            if res.update is not None:
-                rec.contacts(res.update.contacts)
-            rec.state(state)
-            rec.command(t, res.command)
+            record_tick(rec, world, state, samples, res)
             rec.reference_command(t, ref.v_mps, ref.omega_radps)
-            if res.rays is not None and res.decision is not None:
-                rec.rays(t, res.rays, res.decision.costs, res.decision.index,
-                         state.odom.yaw_rad)
-            if res.limit is not None:
-                rec.speed_limit(t, res.limit)
-            if res.replan is not None:
-                rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
-                                       f"expansions {res.replan.time_ms:.2f} ms")
-            if res.new_path is not None:
-                rec.path(t, res.new_path)
-            if rec.memory_due(t):
-                rec.memory(t, world.geometry, world.memory.values(),
-                           world.occupancy.probability())
-            rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
             rec.route(t, status.progress_m, status.repetitions, status.lateral_error_m,
                       status.left_course)
-            if res.fault is not None:
-                rec.fault(t, "exception", res.fault)
             true_xy.append((t, tp.x_m, tp.y_m))
             odom_xy.append((t, state.odom.x_m, state.odom.y_m))
             if status.repetitions > reps_seen:
@@ -197,13 +241,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
                 rec.fault(t, "left_course", f"lateral error {status.lateral_error_m:.2f} m")
                 end = "left_course"
                 break
-            # stuck: moved less than stuck_distance_m over the last stuck_window_s
-            history.append((t, tp.x_m, tp.y_m))
-            while len(history) >= 2 and history[1][0] <= t - spec.stuck_window_s:
-                history.popleft()
-            t_old, x_old, y_old = history[0]
-            if (t - t_old >= spec.stuck_window_s and
-                    math.hypot(tp.x_m - x_old, tp.y_m - y_old) < spec.stuck_distance_m):
+            if stuck.update(t, tp.x_m, tp.y_m):
                 rec.fault(t, "stuck", f"moved < {spec.stuck_distance_m} m in "
                                       f"{spec.stuck_window_s} s")
                 end = "stuck"
@@ -219,12 +257,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
         stack.close()
         rec.close()
     wall = time.perf_counter() - wall0
-    if spec.log_path is not None:
-        from tacplan.logs import read_log
-
-        data = read_log(spec.log_path)
-    else:
-        data = sink.data()
+    data = read_back(spec.log_path, sink)
     metrics = metrics_from_log(data, trial_spec(course, config, spec.laps))
     final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
                                            "seed": spec.seed, "lighting": spec.lighting})
