@@ -43,9 +43,9 @@ class TerrainEval:
 
 
 def minmax(x: np.ndarray, eps: float) -> np.ndarray:
-    """Min–max normalisation across rays with stabiliser ``eps``."""
-    lo = x.min()
-    return (x - lo) / (x.max() - lo + eps)
+    """Min–max normalisation across rays (the last axis) with stabiliser ``eps``."""
+    lo = x.min(axis=-1, keepdims=True)
+    return (x - lo) / (x.max(axis=-1, keepdims=True) - lo + eps)
 
 
 # Columns of the sample ring.
@@ -140,8 +140,7 @@ class TerrainProxy:
                  bin_width_rad: float) -> TerrainEval:
         """τ̂ per ray with the normalised components (all in [0, 1])."""
         raw = self.raw(t_now, x_m, y_m, headings_rad, bin_width_rad)
-        lo = raw.min(axis=1, keepdims=True)
-        norm = (raw - lo) / (raw.max(axis=1, keepdims=True) - lo + self.cfg.eps)
+        norm = minmax(raw, self.cfg.eps)
         tau = self._weights @ norm
         return TerrainEval(tau, norm[0], norm[1], norm[2])
 
