@@ -141,8 +141,13 @@ def draw_trial(result, path: str | Path) -> None:
     a.legend(loc="best", fontsize=7)
     m = result.metrics
     s = result.spec
-    a.set_title(f"{s.policy} · {s.lighting} · seed {s.seed}: {'success' if m.success else 'fail'}"
-                f", {m.repetitions} rep, {m.rate_of_advance_mps:.3f} m/s", fontsize=9)
+    egress_s = getattr(m, "time_to_egress_s", None)
+    if hasattr(m, "time_to_egress_s"):  # an explore trial: no centre line to advance along
+        how = "no egress" if egress_s is None else f"egress in {egress_s:.1f} s"
+    else:
+        how = f"{m.repetitions} rep, {m.rate_of_advance_mps:.3f} m/s"
+    a.set_title(f"{s.policy} · {s.lighting} · seed {s.seed}: "
+                f"{'success' if m.success else 'fail'}, {how}", fontsize=9)
     # what the robot learned (odometry frame), cropped to the course: touch-confirmed
     # free (white), unknown (grey), occupied (black), memory on top; walls for reference
     draw_state(b, cmap)

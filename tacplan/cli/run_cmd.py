@@ -56,6 +56,48 @@ def _progress_bar(enabled: bool):
     return show
 
 
+def _fresh_outputs(out: Path, stem: str) -> None:
+    """Create ``out``; a rerun of the same trial replaces its outputs (the log writer never
+    overwrites a file)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob(f"{stem}.*"):
+        old.unlink()
+
+
+def _latency(lat) -> str:
+    return "n/a" if lat is None else \
+        f"p50 {lat.p50_ms:.3f} ms, p95 {lat.p95_ms:.3f} ms, p99 {lat.p99_ms:.3f} ms"
+
+
+def _report(args: argparse.Namespace, cfg, out: Path, stem: str, res, meta: dict,
+            rows: list[tuple[str, str]]) -> int:
+    """Write the figure, the summary JSON and the resolved config; print the summary (one
+    JSON object with ``--json``, else the table ``rows`` plus the output files)."""
+    summary = res.metrics.to_json_dict()
+    summary["log"] = str(res.log_path)
+    summary["end"] = res.end
+    if args.png:
+        from tacplan.plot import draw_trial
+
+        png = out / f"{stem}.png"
+        draw_trial(res, png)
+        summary["png"] = str(png)
+    meta = {**meta, "lux": res.lux, "seed": args.seed, "config_digest": cfg.digest(),
+            "wall_time_s": res.wall_time_s}
+    write_text(out / f"{stem}.json", json.dumps({"summary": summary, "run": meta}, indent=2))
+    write_text(out / f"{stem}.config.toml", cfg.to_toml())
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    rows = [*rows, ("log", str(res.log_path))]
+    if "png" in summary:
+        rows.append(("figure", summary["png"]))
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     if args.task == "explore":
         return _explore(args)
@@ -70,34 +112,12 @@ def _run(args: argparse.Namespace) -> int:
                        gate=args.gate)
     spec.check()
     load_course(args.course)  # a bad course fails before any output is created
-    out.mkdir(parents=True, exist_ok=True)
-    # a rerun of the same trial replaces its outputs (the log writer never overwrites)
-    for old in out.glob(f"{stem}.*"):
-        old.unlink()
+    _fresh_outputs(out, stem)
     bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
     res = run_trial(spec, cfg, progress=bar)
     if bar is not None:
         sys.stderr.write("\n")
-    summary = res.metrics.to_json_dict()
-    summary["log"] = str(res.log_path)
-    summary["end"] = res.end
-    png = None
-    if args.png:
-        from tacplan.plot import draw_trial
-
-        png = out / f"{stem}.png"
-        draw_trial(res, png)
-        summary["png"] = str(png)
-    meta = {"course": res.course.name, "policy": args.policy, "lighting": args.lighting,
-            "lux": res.lux, "seed": args.seed, "laps": args.laps,
-            "config_digest": cfg.digest(), "wall_time_s": res.wall_time_s}
-    write_text(out / f"{stem}.json", json.dumps({"summary": summary, "run": meta}, indent=2))
-    write_text(out / f"{stem}.config.toml", cfg.to_toml())
-    if args.json:
-        print(json.dumps(summary))
-        return 0
     m = res.metrics
-    lat = m.latency
     rows = [
         ("course / policy / lighting", f"{res.course.name} / {args.policy} / {args.lighting}"
                                        f" ({res.lux:.1f} lx), seed {args.seed}"),
@@ -106,8 +126,7 @@ def _run(args: argparse.Namespace) -> int:
         ("time / distance", f"{m.time_s:.1f} s, {m.distance_m:.2f} m travelled, "
                             f"{m.progress_m:.2f} m of centre line"),
         ("rate of advance", f"{m.rate_of_advance_mps:.3f} m/s"),
-        ("policy latency", "n/a" if lat is None else
-         f"p50 {lat.p50_ms:.3f} ms, p95 {lat.p95_ms:.3f} ms, p99 {lat.p99_ms:.3f} ms"),
+        ("policy latency", _latency(m.latency)),
         ("contacts per metre", f"{m.contacts_per_m:.2f} ({m.contact_onsets} onsets)"),
         ("heading reversals", f"{m.heading_reversals}"),
         ("command disagreement", "n/a" if m.command_disagreement is None else
@@ -115,14 +134,10 @@ def _run(args: argparse.Namespace) -> int:
         ("body collisions / faults", f"{m.body_collisions} / {dict(m.faults) or 'none'}"),
         ("simulated", f"{res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s "
                       f"({res.sim_time_s / max(res.wall_time_s, 1e-9):.0f}x real time)"),
-        ("log", str(res.log_path)),
     ]
-    if png is not None:
-        rows.append(("figure", str(png)))
-    w = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{w}}  {v}")
-    return 0
+    meta = {"course": res.course.name, "policy": args.policy, "lighting": args.lighting,
+            "laps": args.laps}
+    return _report(args, cfg, out, stem, res, meta, rows)
 
 
 def _explore(args: argparse.Namespace) -> int:
@@ -139,33 +154,12 @@ def _explore(args: argparse.Namespace) -> int:
                          seed=args.seed, log_path=out / f"{stem}.mcap", gate=args.gate)
     spec.check()
     shortest_egress_m(load_course(args.course), cfg)  # no egress: fail before any output
-    out.mkdir(parents=True, exist_ok=True)
-    for old in out.glob(f"{stem}.*"):
-        old.unlink()
+    _fresh_outputs(out, stem)
     bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
     res = run_explore(spec, cfg, progress=bar)
     if bar is not None:
         sys.stderr.write("\n")
-    summary = res.metrics.to_json_dict()
-    summary["log"] = str(res.log_path)
-    summary["end"] = res.end
-    png = None
-    if args.png:
-        from tacplan.plot import draw_trial
-
-        png = out / f"{stem}.png"
-        draw_trial(res, png)
-        summary["png"] = str(png)
-    meta = {"task": "explore", "course": res.course.name, "policy": args.policy,
-            "lighting": args.lighting, "lux": res.lux, "seed": args.seed,
-            "config_digest": cfg.digest(), "wall_time_s": res.wall_time_s}
-    write_text(out / f"{stem}.json", json.dumps({"summary": summary, "run": meta}, indent=2))
-    write_text(out / f"{stem}.config.toml", cfg.to_toml())
-    if args.json:
-        print(json.dumps(summary))
-        return 0
     m, b = res.metrics, res.metrics.base
-    lat = b.latency
 
     def opt(x: float | None, fmt: str) -> str:
         return "n/a" if x is None else format(x, fmt)
@@ -180,18 +174,13 @@ def _explore(args: argparse.Namespace) -> int:
         ("explored area", f"{m.explored_area_m2:.2f} m² touch-confirmed free, "
                           f"{m.goals_chosen} frontier goals"),
         ("contacts per metre", f"{b.contacts_per_m:.2f} ({b.contact_onsets} onsets)"),
-        ("policy latency", "n/a" if lat is None else
-         f"p50 {lat.p50_ms:.3f} ms, p95 {lat.p95_ms:.3f} ms, p99 {lat.p99_ms:.3f} ms"),
+        ("policy latency", _latency(b.latency)),
         ("body collisions / faults", f"{b.body_collisions} / {dict(b.faults) or 'none'}"),
         ("simulated", f"{res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s"),
-        ("log", str(res.log_path)),
     ]
-    if png is not None:
-        rows.append(("figure", str(png)))
-    w = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{w}}  {v}")
-    return 0
+    meta = {"task": "explore", "course": res.course.name, "policy": args.policy,
+            "lighting": args.lighting}
+    return _report(args, cfg, out, stem, res, meta, rows)
 
 
 def _courses(args: argparse.Namespace) -> int:

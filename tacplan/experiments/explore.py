@@ -214,16 +214,6 @@ class ExploreMetrics:
         """Egress reached within the time limit with no fatal fault."""
         return self.base.success
 
-    @property
-    def repetitions(self) -> int:
-        """1 when the egress was reached (the trial figure's title reads it)."""
-        return self.base.repetitions
-
-    @property
-    def rate_of_advance_mps(self) -> float:
-        """The base metric (0: an explore run has no centre line)."""
-        return self.base.rate_of_advance_mps
-
     def to_json_dict(self) -> dict[str, Any]:
         """The ``tacplan run --json`` keys plus ``explore`` (non-finite numbers → None)."""
         def num(x: float | None) -> float | None:
@@ -384,9 +374,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
         rec.close()
     wall = time.perf_counter() - wall0
     data = read_back(spec.log_path, sink)
-    tspec = trial_spec(course, config, 1)
-    base = metrics_from_log(data, type(tspec)(limit_s, tspec.centre_line_length_m,
-                                              tspec.v_max_mps, tspec.omega_max_radps))
+    base = metrics_from_log(data, trial_spec(course, config, 1, time_limit_s=limit_s))
     reached = egress_t is not None
     g = world.geometry
     explored = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2

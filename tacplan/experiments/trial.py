@@ -99,9 +99,12 @@ class TrialResult:
     wall_time_s: float
 
 
-def trial_spec(course: Course, config: Config, laps: int) -> TrialSpec:
-    """The scoring parameters of a trial on ``course``."""
-    return TrialSpec(time_limit_s=course.time_limit_s * laps,
+def trial_spec(course: Course, config: Config, laps: int,
+               time_limit_s: float | None = None) -> TrialSpec:
+    """The scoring parameters of a trial on ``course`` (time limit ``laps ×`` the course's,
+    unless given)."""
+    limit = course.time_limit_s * laps if time_limit_s is None else time_limit_s
+    return TrialSpec(time_limit_s=limit,
                      centre_line_length_m=course.route.length_m,
                      v_max_mps=config.robot.v_max_mps,
                      omega_max_radps=config.robot.omega_max_radps)
