@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import pytest
 
@@ -12,40 +13,7 @@ from tacplan.cli.compare_cmd import register
 from tacplan.config import load_config
 from tacplan.errors import TacplanError
 
-RING = """\
-name = "test-ring"
-description = "A 3.0 x 2.2 m ring corridor around one island: a 6.4 m loop for fast tests"
-lane_m = 1.0
-time_limit_s = 60.0
-
-[start]
-x_m = 1.0
-y_m = 0.5
-yaw_deg = 0.0
-
-[[walls]]
-start = [0.0, 0.0]
-end = [3.0, 0.0]
-[[walls]]
-start = [3.0, 0.0]
-end = [3.0, 2.2]
-[[walls]]
-start = [3.0, 2.2]
-end = [0.0, 2.2]
-[[walls]]
-start = [0.0, 2.2]
-end = [0.0, 0.0]
-
-[[obstacles]]
-kind = "box"
-centre = [1.5, 1.1]
-size_m = [1.0, 0.2]
-
-[route]
-closed = true
-start_line = [[1.2, 0.0], [1.2, 1.0]]
-centre_line = [[1.0, 0.5], [2.5, 0.5], [2.5, 1.7], [0.5, 1.7], [0.5, 0.5]]
-"""
+RING = (Path(__file__).resolve().parents[1] / "data" / "ring.toml").read_text()
 
 
 @pytest.fixture

@@ -18,40 +18,7 @@ import pytest
 from tacplan.errors import InputError
 from tacplan.experiments import campaign as C
 
-RING = """\
-name = "test-ring"
-description = "A 3.0 x 2.2 m ring corridor around one island: a 6.4 m loop for fast tests"
-lane_m = 1.0
-time_limit_s = 60.0
-
-[start]
-x_m = 1.0
-y_m = 0.5
-yaw_deg = 0.0
-
-[[walls]]
-start = [0.0, 0.0]
-end = [3.0, 0.0]
-[[walls]]
-start = [3.0, 0.0]
-end = [3.0, 2.2]
-[[walls]]
-start = [3.0, 2.2]
-end = [0.0, 2.2]
-[[walls]]
-start = [0.0, 2.2]
-end = [0.0, 0.0]
-
-[[obstacles]]
-kind = "box"
-centre = [1.5, 1.1]
-size_m = [1.0, 0.2]
-
-[route]
-closed = true
-start_line = [[1.2, 0.0], [1.2, 1.0]]
-centre_line = [[1.0, 0.5], [2.5, 0.5], [2.5, 1.7], [0.5, 1.7], [0.5, 0.5]]
-"""
+RING = (Path(__file__).resolve().parents[1] / "data" / "ring.toml").read_text()
 
 
 def tiny_design(tmp_path: Path, trials: int = 2, algorithms=("m1", "m3"),
