@@ -68,14 +68,10 @@ class AStarPlanner:
         """
         t0 = time.perf_counter()
         f, lat = self._field, self._lat
-        sx, sy = f.locate(*start_xy, what="start")
-        gx, gy = f.locate(*goal_xy, what="goal")
-        s, goal = lat.pad(sx, sy), lat.pad(gx, gy)
+        s, goal, refused = lat.ends(f, start_xy, goal_xy, t0)
+        if refused is not None:
+            return refused
         blocked = lat.blocked
-        if blocked[s]:
-            return failed(PlanStatus.START_BLOCKED, 0, t0)
-        if blocked[goal]:
-            return failed(PlanStatus.GOAL_BLOCKED, 0, t0)
         if s == goal:
             return lat.result(f, [s], 0, 0, t0)
         deadline = None if self.budget_s is None else t0 + self.budget_s

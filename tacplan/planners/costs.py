@@ -527,6 +527,21 @@ class Lattice:
         """Padded index of cell (ix, iy)."""
         return (iy + 1) * self.W + ix + 1
 
+    def ends(self, field: CostField, start_xy: tuple[float, float],
+             goal_xy: tuple[float, float], t0_s: float
+             ) -> tuple[int, int, PlanResult | None]:
+        """The padded start and goal cells of a query, and the failed result when either
+        is blocked (None otherwise). Raises GeometryError / InputError for non-finite or
+        off-map coordinates."""
+        sx, sy = field.locate(*start_xy, what="start")
+        gx, gy = field.locate(*goal_xy, what="goal")
+        start, goal = self.pad(sx, sy), self.pad(gx, gy)
+        if self.blocked[start]:
+            return start, goal, failed(PlanStatus.START_BLOCKED, 0, t0_s)
+        if self.blocked[goal]:
+            return start, goal, failed(PlanStatus.GOAL_BLOCKED, 0, t0_s)
+        return start, goal, None
+
     def padded_of_flat(self, flat: np.ndarray) -> np.ndarray:
         """Padded indices of unpadded row-major flat indices."""
         nx = self.geometry.nx

@@ -454,14 +454,9 @@ class DStarLitePlanner:
         """
         t0 = time.perf_counter()
         f, lat = self._field, self._lat
-        sx, sy = f.locate(*start_xy, what="start")
-        gx, gy = f.locate(*goal_xy, what="goal")
-        start, goal = lat.pad(sx, sy), lat.pad(gx, gy)
-        blocked = lat.blocked
-        if blocked[start]:
-            return failed(PlanStatus.START_BLOCKED, 0, t0)
-        if blocked[goal]:
-            return failed(PlanStatus.GOAL_BLOCKED, 0, t0)
+        start, goal, refused = lat.ends(f, start_xy, goal_xy, t0)
+        if refused is not None:
+            return refused
         if goal != self._goal:
             self._initialise(start, goal)
         elif start != self._start:
