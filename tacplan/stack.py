@@ -42,6 +42,7 @@ from tacplan.local.protocol import (
     PolicyInput,
     make_policy,
 )
+from tacplan.maps.occupancy import classify
 from tacplan.maps.polyline import Polyline
 from tacplan.maps.world import RayEval, UpdateReport, WorldModel
 from tacplan.planners.costs import CostField, CostParams
@@ -306,8 +307,11 @@ class GlobalLayer:
             return False
         w = self.world
         if w.version != self._version:
-            cells = w.changed_since(self._version)
-            new, changed = self.field.updated(cells, w.occupancy.state(), w.memory.values(),
+            cells = w.changed_since(self._version)  # sorted, distinct
+            # read the world at the changed cells only (not a whole-grid copy per change)
+            occ = w.occupancy
+            state = classify(occ.logodds.reshape(-1)[cells], occ.l_occupied, occ.l_free)
+            new, changed = self.field.updated(cells, state, w.memory.at(cells),
                                               version=w.version)
             self.field = new
             self._version = w.version
@@ -375,7 +379,7 @@ def sample_risk(world: WorldModel, points: np.ndarray, ds_m: float, length_m: fl
     line = Polyline(points)
     n = max(2, math.ceil(length_m / ds_m) + 1)
     s = np.arange(n) * ds_m
-    xy = np.array([line.point_at(v) for v in s])
+    xy = line.points_at(s)
     g = world.geometry
     ix, iy = g.world_to_cell(xy[:, 0], xy[:, 1])
     ok = g.in_bounds(ix, iy)
@@ -529,8 +533,8 @@ class Stack:
             line = self.path_guide.path
             s0 = self.path_guide._s
             n = max(2, math.ceil(gate.horizon_m / ds) + 1)
-            pts = np.array([(pose.x_m, pose.y_m)] +
-                           [line.point_at(s0 + k * ds) for k in range(1, n)])
+            pts = np.vstack([[pose.x_m, pose.y_m],
+                             line.points_at(s0 + ds * np.arange(1, n))])
         else:
             h = decision.heading_rad
             pts = np.array([(pose.x_m, pose.y_m),

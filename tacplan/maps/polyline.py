@@ -70,6 +70,17 @@ class Polyline:
         return (float(self._a[k, 0] + f * self._d[k, 0]),
                 float(self._a[k, 1] + f * self._d[k, 1]))
 
+    def points_at(self, s_m: np.ndarray) -> np.ndarray:
+        """The points (K, 2) at arc lengths ``s_m`` (K,): :meth:`point_at`, vectorised."""
+        s = np.asarray(s_m, dtype=np.float64)
+        if self.length_m <= 0:
+            return np.repeat(self._a[:1], len(s), axis=0)
+        s = s % self.length_m if self.closed else np.clip(s, 0.0, self.length_m)
+        k = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._len) - 1)
+        seg = self._len[k]
+        f = np.where(seg > 0, (s - self._s0[k]) / np.where(seg > 0, seg, 1.0), 0.0)
+        return self._a[k] + f[:, None] * self._d[k]
+
     def heading_at(self, s_m: float) -> float:
         """Direction of travel (rad) at arc length ``s_m``."""
         if self.length_m <= 0:
