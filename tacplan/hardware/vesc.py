@@ -24,6 +24,7 @@ byte and tries again from the next one, exactly as ``packet_process_byte`` does.
     ALIVE (30)            no field; resets the app timeout like the SET_* commands
     GET_VALUES (4)        no field
     GET_VALUES_SELECTIVE (50)  u32 field mask
+    FW_VERSION (0)        no field; the reply is described below
     MOTOR_ESTOP (159)     u16 hold time in ms (firmware >= 6.06; kept <= 32767 so that a
                           signed or an unsigned reading gives the same value) [unverified
                           against the bldc source: three independent re-implementations agree]
@@ -57,6 +58,25 @@ share one field table, the firmware's order in ``commands.c`` (verified against 
     21   status               u8 (bit0 app timeout active,   status
                               bit1 kill switch active)
 
+**FW_VERSION reply** (``COMM_FW_VERSION`` in ``comm/commands.c``, verified against
+vedderb/bldc; older firmware stops early, so every field after ``hw_name`` is optional, read
+in this order while bytes remain, as VESC Tool does)::
+
+    0    u8      id (0)
+    1    u8      FW_VERSION_MAJOR
+    2    u8      FW_VERSION_MINOR            (printed with two digits: 6.05)
+    3    string  HW_NAME, NUL-terminated     (e.g. "60_MK6")
+    ..   12 B    UUID (STM32 unique id; +1 on the last byte for a second motor)
+    ..   u8      pairing_done
+    ..   u8      FW_TEST_VERSION_NUMBER      (0 = release, n = beta n)
+    ..   u8      HW_TYPE                     (0 VESC, 1 VESC_BMS, 2 CUSTOM_MODULE)
+    ..   u8      custom config count
+    ..   u8      has phase filters
+    ..   u8      QML HW  (0 none, 1 yes, 2 fullscreen)
+    ..   u8      QML app (0 none, 1 yes, 2 fullscreen; or the code flags)
+    ..   u8      NRF flags (bit0 name, bit1 pin supported)
+    ..   string  FW_NAME, NUL-terminated     (may be empty)
+
 Decoded values outside :class:`VescLimits` are rejected (a :class:`VescRejection`, counted by
 :class:`VescReplyDecoder`), never passed on.
 
@@ -84,6 +104,7 @@ _INT32_MAX = 2**31 - 1
 class CommPacketId(enum.IntEnum):
     """The VESC command ids tacplan speaks (``COMM_PACKET_ID`` in the firmware)."""
 
+    FW_VERSION = 0
     GET_VALUES = 4
     SET_DUTY = 5
     SET_CURRENT = 6
@@ -579,6 +600,174 @@ def decode_command(payload: bytes) -> VescCommand | VescRejection:
     if command == CommPacketId.SET_DUTY and not -1.0 <= value <= 1.0:
         return VescRejection("range", f"duty={value!r} is outside [-1, 1]")
     return VescCommand(command, value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Firmware version
+
+
+class HwType(enum.IntEnum):
+    """``HW_TYPE`` in a FW_VERSION reply."""
+
+    VESC = 0
+    VESC_BMS = 1
+    CUSTOM_MODULE = 2
+
+
+UUID_LEN = 12
+"""Bytes of the controller's unique id in a FW_VERSION reply."""
+
+
+def encode_fw_version_request() -> bytes:
+    """COMM_FW_VERSION request frame (``02 01 00 00 00 03``: the CRC of ``00`` is 0)."""
+    return _command(CommPacketId.FW_VERSION)
+
+
+@dataclass(frozen=True, slots=True)
+class VescFirmware:
+    """A decoded FW_VERSION reply (see the module docstring for the layout).
+
+    ``uuid`` is the 12-byte unique id; the fields after ``hw_name`` are None when the
+    firmware's reply stopped before them (older firmware sends fewer).
+    """
+
+    major: int
+    minor: int
+    hw_name: str
+    uuid: bytes | None = None
+    pairing_done: bool | None = None
+    test_version: int | None = None
+    hw_type: int | None = None
+    custom_config_count: int | None = None
+    has_phase_filters: bool | None = None
+    qml_hw: int | None = None
+    qml_app: int | None = None
+    nrf_flags: int | None = None
+    fw_name: str | None = None
+
+    @property
+    def version(self) -> str:
+        """``major.minor`` as VESC Tool prints it (two-digit minor), ``-betaN`` for a test
+        build: ``"6.05"``, ``"6.06-beta3"``."""
+        beta = f"-beta{self.test_version}" if self.test_version else ""
+        return f"{self.major}.{self.minor:02d}{beta}"
+
+    @property
+    def hw_type_name(self) -> str | None:
+        """``HW_TYPE`` by name (``"VESC"``), ``HW_TYPE_<n>`` for an unknown value."""
+        if self.hw_type is None:
+            return None
+        return HwType(self.hw_type).name if self.hw_type in HwType._value2member_map_ \
+            else f"HW_TYPE_{self.hw_type}"
+
+    @property
+    def has_motor_estop(self) -> bool:
+        """True when the firmware has COMM_MOTOR_ESTOP (6.06 and later)."""
+        return (self.major, self.minor) >= (6, 6)
+
+    def describe(self) -> str:
+        """One line: version, hardware, firmware name, UUID in hex."""
+        parts = [self.version, self.hw_name or "?"]
+        if self.fw_name:
+            parts.append(self.fw_name)
+        if self.uuid is not None:
+            parts.append(f"uuid {self.uuid.hex()}")
+        return " ".join(parts)
+
+
+_FW_TAIL: tuple[tuple[str, type], ...] = (
+    ("pairing_done", bool),
+    ("test_version", int),
+    ("hw_type", int),
+    ("custom_config_count", int),
+    ("has_phase_filters", bool),
+    ("qml_hw", int),
+    ("qml_app", int),
+    ("nrf_flags", int),
+)
+
+
+def _cstring(data: bytes, at: int) -> tuple[str, int] | None:
+    """The NUL-terminated ASCII string at ``at`` and the index after its NUL; None when the
+    NUL is missing or the bytes are not printable ASCII."""
+    end = data.find(0, at)
+    if end < 0:
+        return None
+    raw = data[at:end]
+    if any(b < 0x20 or b > 0x7E for b in raw):
+        return None
+    return raw.decode("ascii"), end + 1
+
+
+def decode_fw_version(payload: bytes) -> VescFirmware | VescRejection:
+    """Decode a FW_VERSION reply payload (command id included); never raises.
+
+    Rejects another command id, a reply shorter than id + major + minor, a hardware or
+    firmware name without its NUL or with non-printable bytes, and a UUID cut short.
+    """
+    data = bytes(payload)
+    if len(data) < 3:
+        return VescRejection("length", f"FW_VERSION reply of {len(data)} bytes")
+    if data[0] != CommPacketId.FW_VERSION:
+        return VescRejection("unknown", f"command id {data[0]} is not a FW_VERSION reply")
+    hw = _cstring(data, 3)
+    if hw is None:
+        return VescRejection("length", "FW_VERSION hardware name has no NUL or is not ASCII")
+    hw_name, i = hw
+    kw: dict[str, object] = {}
+    rest = len(data) - i
+    if rest:
+        if rest < UUID_LEN:
+            return VescRejection("length", f"FW_VERSION UUID cut short at {rest} bytes")
+        kw["uuid"] = data[i : i + UUID_LEN]
+        i += UUID_LEN
+    for name, kind in _FW_TAIL:
+        if i >= len(data):
+            break
+        kw[name] = bool(data[i]) if kind is bool else data[i]
+        i += 1
+    if i < len(data):
+        fw = _cstring(data, i)
+        if fw is None:
+            return VescRejection("length", "FW_VERSION firmware name has no NUL or is not ASCII")
+        kw["fw_name"] = fw[0]
+    return VescFirmware(data[1], data[2], hw_name, **kw)  # type: ignore[arg-type]
+
+
+def encode_fw_version_payload(fw: VescFirmware) -> bytes:
+    """The FW_VERSION reply payload the firmware would send (the simulated VESC's side).
+
+    Fields are written in order up to the first one that is None, like an older firmware
+    that stops early. Raises :class:`FrameError` for a version byte, flag or name that does
+    not fit (names: printable ASCII, no NUL).
+    """
+    for name in ("major", "minor"):
+        v = getattr(fw, name)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 255:
+            raise FrameError(f"VESC field {name}={v!r} is outside 0..255")
+    out = bytearray((CommPacketId.FW_VERSION, fw.major, fw.minor))
+    out += _encode_cstring("hw_name", fw.hw_name)
+    if fw.uuid is None:
+        return bytes(out)
+    if len(fw.uuid) != UUID_LEN:
+        raise FrameError(f"VESC field uuid={fw.uuid!r} is not {UUID_LEN} bytes")
+    out += fw.uuid
+    for name, _kind in _FW_TAIL:
+        v = getattr(fw, name)
+        if v is None:
+            return bytes(out)
+        if not isinstance(v, int) or not 0 <= int(v) <= 255:
+            raise FrameError(f"VESC field {name}={v!r} is outside 0..255")
+        out.append(int(v))
+    if fw.fw_name is not None:
+        out += _encode_cstring("fw_name", fw.fw_name)
+    return bytes(out)
+
+
+def _encode_cstring(name: str, s: str) -> bytes:
+    if not isinstance(s, str) or any(not 0x20 <= ord(c) <= 0x7E for c in s):
+        raise FrameError(f"VESC field {name}={s!r} is not printable ASCII")
+    return s.encode("ascii") + b"\x00"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -87,6 +87,7 @@ static int run_vesc(char **tok, int ntok, uint8_t *out) {
     if (strcmp(name, "handbrake_ma") == 0)
         return tp_vesc_pack_set_handbrake_ma((int32_t)arg, out, MAXB);
     if (strcmp(name, "alive") == 0) return tp_vesc_pack_alive(out, MAXB);
+    if (strcmp(name, "fw_version") == 0) return tp_vesc_pack_fw_version(out, MAXB);
     if (strcmp(name, "get_values") == 0) return tp_vesc_pack_get_values(out, MAXB);
     if (strcmp(name, "selective") == 0)
         return tp_vesc_pack_get_values_selective((uint32_t)strtoul(tok[2], NULL, 0), out, MAXB);

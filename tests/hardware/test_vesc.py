@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import binascii
 import math
 import struct
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from tacplan.errors import FrameError
 from tacplan.hardware import vesc
@@ -46,6 +49,7 @@ def _python_frame(name: str, arg: str) -> bytes:
         "rpm": lambda: vesc.encode_set_rpm(a),
         "get_values": vesc.encode_get_values,
         "alive": vesc.encode_alive,
+        "fw_version": vesc.encode_fw_version_request,
         "duty_e5": lambda: vesc.encode_set_duty(a / 1e5),
         "current_ma": lambda: vesc.encode_set_current(a / 1e3),
         "brake_ma": lambda: vesc.encode_set_current_brake(a / 1e3),
@@ -440,3 +444,100 @@ def test_framing_property_stop_byte_borrowed_from_a_long_frame():
         short[2:-3],
         long_payload,
     ]
+
+
+# ---- COMM_FW_VERSION --------------------------------------------------------------------------
+
+# A reply as firmware 6.05 on a "60_MK6" sends it (comm/commands.c, COMM_FW_VERSION), written
+# out byte by byte: id, major, minor, HW_NAME + NUL, 12-byte UUID, pairing_done, test build,
+# HW_TYPE, custom config count, phase filters, QML HW, QML app, NRF flags, FW_NAME + NUL.
+FW_REPLY = bytes.fromhex(
+    "00 06 05"
+    " 36 30 5f 4d 4b 36 00"  # "60_MK6"
+    " 1f 00 2a 00 0d 51 33 35 39 38 32 36"  # UUID
+    " 01 00 00 02 01 00 00 03"
+    " 74 61 63 00"  # "tac"
+)
+
+
+def test_fw_version_request_bytes():
+    # CRC-16/XMODEM of the single byte 00 is 0000 (binascii.crc_hqx(b"\0", 0) == 0).
+    assert vesc.encode_fw_version_request() == bytes.fromhex("02 01 00 00 00 03")
+    assert decode_command(b"\x00") == VescCommand(CommPacketId.FW_VERSION)
+
+
+def test_fw_version_known_reply_decodes_every_field():
+    fw = vesc.decode_fw_version(FW_REPLY)
+    assert fw == vesc.VescFirmware(
+        major=6, minor=5, hw_name="60_MK6", uuid=bytes.fromhex("1f002a000d51333539383236"),
+        pairing_done=True, test_version=0, hw_type=0, custom_config_count=2,
+        has_phase_filters=True, qml_hw=0, qml_app=0, nrf_flags=3, fw_name="tac")
+    assert fw.version == "6.05" and fw.hw_type_name == "VESC" and not fw.has_motor_estop
+    assert fw.describe() == "6.05 60_MK6 tac uuid 1f002a000d51333539383236"
+    assert vesc.encode_fw_version_payload(fw) == FW_REPLY
+    frame = pack_frame(FW_REPLY)
+    crc = binascii.crc_hqx(FW_REPLY, 0)
+    assert frame == bytes((2, len(FW_REPLY))) + FW_REPLY + crc.to_bytes(2, "big") + b"\x03"
+    assert VescFrameParser().feed(frame) == [FW_REPLY]
+
+
+def test_fw_version_older_firmware_stops_early():
+    # 3.x firmware: id, major, minor, HW_NAME only; 5.x before the QML fields.
+    old = bytes.fromhex("00 03 28") + b"410\x00"
+    fw = vesc.decode_fw_version(old)
+    assert fw == vesc.VescFirmware(3, 40, "410")
+    assert fw.uuid is None and fw.fw_name is None and fw.version == "3.40"
+    mid = FW_REPLY[: 3 + 7 + 12 + 3]
+    fw = vesc.decode_fw_version(mid)
+    assert isinstance(fw, vesc.VescFirmware)
+    assert (fw.pairing_done, fw.test_version, fw.hw_type, fw.custom_config_count) == (
+        True, 0, 0, None)
+    assert vesc.encode_fw_version_payload(fw) == mid
+    beta = vesc.VescFirmware(6, 6, "STORMCORE", bytes(12), False, 3)
+    assert beta.version == "6.06-beta3" and beta.has_motor_estop
+
+
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (b"", "length"),
+        (b"\x00\x06", "length"),
+        (b"\x04\x06\x05x\x00", "unknown"),
+        (b"\x00\x06\x0560_MK6", "length"),  # no NUL
+        (b"\x00\x06\x05\x0160\x00", "length"),  # not printable
+        (b"\x00\x06\x05A\x00" + bytes(5), "length"),  # UUID cut short
+        (FW_REPLY[:-1], "length"),  # FW_NAME without its NUL
+    ],
+)
+def test_fw_version_rejections(payload, reason):
+    res = vesc.decode_fw_version(payload)
+    assert isinstance(res, VescRejection) and res.reason == reason
+
+
+def test_fw_version_encoder_rejects_unencodable():
+    with pytest.raises(FrameError, match="hw_name"):
+        vesc.encode_fw_version_payload(vesc.VescFirmware(6, 5, "bad\x00name"))
+    with pytest.raises(FrameError, match="major"):
+        vesc.encode_fw_version_payload(vesc.VescFirmware(256, 5, "x"))
+    with pytest.raises(FrameError, match="uuid"):
+        vesc.encode_fw_version_payload(vesc.VescFirmware(6, 5, "x", b"\x01"))
+
+
+@given(st.binary(max_size=80))
+def test_fw_version_decoder_never_raises(data):
+    res = vesc.decode_fw_version(b"\x00" + data)
+    if isinstance(res, vesc.VescFirmware):
+        # whatever it accepted, re-encoding gives a prefix-consistent payload
+        assert vesc.decode_fw_version(vesc.encode_fw_version_payload(res)) == res
+
+
+@given(
+    st.integers(0, 255), st.integers(0, 255),
+    st.text(st.characters(min_codepoint=0x20, max_codepoint=0x7E), max_size=20),
+    st.binary(min_size=12, max_size=12), st.lists(st.integers(0, 255), min_size=8, max_size=8),
+    st.text(st.characters(min_codepoint=0x20, max_codepoint=0x7E), max_size=20),
+)
+def test_fw_version_round_trip(major, minor, hw, uuid, tail, name):
+    fw = vesc.VescFirmware(major, minor, hw, uuid, bool(tail[0]), tail[1], tail[2], tail[3],
+                           bool(tail[4]), tail[5], tail[6], tail[7], name)
+    assert vesc.decode_fw_version(vesc.encode_fw_version_payload(fw)) == fw

@@ -495,6 +495,7 @@ static inline int tp_ctrl_rx_feed(tp_ctrl_rx_t *rx, uint8_t byte, tp_ctrl_msg_t 
 
 /* ---- VESC UART frames (ESP32 -> mini VESC) --------------------------------------------- */
 
+#define TP_VESC_FW_VERSION 0
 #define TP_VESC_GET_VALUES 4
 #define TP_VESC_SET_DUTY 5
 #define TP_VESC_SET_CURRENT 6
@@ -586,6 +587,10 @@ static inline int tp_vesc_pack_set_handbrake_ma(int32_t ma, uint8_t *out, size_t
 }
 static inline int tp_vesc_pack_alive(uint8_t *out, size_t cap) {
     uint8_t p = TP_VESC_ALIVE;
+    return tp_vesc_pack_frame(&p, 1, out, cap);
+}
+static inline int tp_vesc_pack_fw_version(uint8_t *out, size_t cap) {
+    uint8_t p = TP_VESC_FW_VERSION;
     return tp_vesc_pack_frame(&p, 1, out, cap);
 }
 static inline int tp_vesc_pack_get_values(uint8_t *out, size_t cap) {
