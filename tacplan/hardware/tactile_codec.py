@@ -25,6 +25,10 @@ out-of-range FSR reading is rejected alone. Rejections are counted, never raised
 Calibration (:func:`fsr_to_newtons`, :func:`bend_to_radians`), sequence-gap loss counting
 (:class:`SequenceTracker`) and the device-to-host clock (:class:`ClockOffsetEstimator`) are
 separate pieces; :class:`TactileStream` composes them into :class:`tacplan.types.TactileSample`.
+
+The Nano also holds the calibration constants (:func:`encode_calibration`, a 20-byte
+read/write characteristic) and a device-info characteristic (:class:`DeviceInfo`: format
+versions and firmware version); over UDP these are request datagrams (``UDP_*``).
 """
 
 from __future__ import annotations
@@ -222,6 +226,177 @@ def fsr_to_newtons(fsr_raw: int, cal: TactileCalibration) -> float:
 def bend_to_radians(bend_raw: int, cal: TactileCalibration) -> float:
     """Total bend of the arm in radians: ``gain (raw - offset)``, linear in the yarn's reading."""
     return cal.bend_gain_rad_per_count * (bend_raw - cal.bend_offset_counts)
+
+
+# ---------------------------------------------------------------------------------------------
+# The Nano's calibration and device-info characteristics (and their UDP stand-in)
+
+CALIBRATION_VERSION = 1
+"""The calibration payload format this codec speaks."""
+
+CALIBRATION_LEN = 20
+"""Bytes of a calibration payload: one ATT write even at the default MTU 23."""
+
+DEVICE_INFO_LEN = 4
+"""Bytes of the device-info (format version) characteristic."""
+
+_CAL = struct.Struct("<BffffHB")
+_INFO = struct.Struct("<BBH")
+_F32_MAX = 3.4028234663852886e38
+
+
+class CalibrationFault(enum.Enum):
+    """Why a calibration payload was refused."""
+
+    LENGTH = "length"
+    VERSION = "version"
+    RANGE = "range"
+
+
+def _quantum(name: str, v: float, per_unit: int, hi: int) -> int:
+    q = round(v * per_unit)
+    if not math.isfinite(v) or abs(v * per_unit - q) > 1e-6 or not 1 <= q <= hi:
+        raise FrameError(f"calibration field {name}={v!r} is not a multiple of "
+                         f"{1 / per_unit:g} in (0, {hi / per_unit:g}]")
+    return q
+
+
+def encode_calibration(cal: TactileCalibration) -> bytes:
+    """The 20-byte payload of the Nano's calibration characteristic (little-endian)::
+
+        offset  type  field
+        0       u8    version (1)
+        1       f32   r_fixed_ohm
+        5       f32   k_n_per_s
+        9       f32   bend_gain_rad_per_count
+        13      f32   bend_offset_counts
+        17      u16   force_max_n in 0.1 N      (98 N -> 980)
+        19      u8    force_step_n in 0.01 N    (0.1 N -> 10)
+
+    ``adc_max`` is not sent: format 1 means the Nano's 12-bit ADC (4095). Floats are binary32,
+    so a value reads back rounded to float32. Raises :class:`FrameError` naming the field
+    when a value is not finite, out of its range (the checks of the wiring file), or does
+    not fit its fixed-point encoding, or when ``adc_max`` is not 4095.
+    """
+    if cal.adc_max != ADC_MAX:
+        raise FrameError(f"calibration field adc_max={cal.adc_max!r}: format "
+                         f"{CALIBRATION_VERSION} is for a 12-bit ADC ({ADC_MAX})")
+    for name in ("r_fixed_ohm", "k_n_per_s", "bend_gain_rad_per_count", "bend_offset_counts"):
+        v = getattr(cal, name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                or abs(v) > _F32_MAX:
+            raise FrameError(f"calibration field {name}={v!r} is not a finite float32")
+    for name in ("r_fixed_ohm", "k_n_per_s"):
+        if getattr(cal, name) <= 0:
+            raise FrameError(f"calibration field {name}={getattr(cal, name)!r} must be > 0")
+    if cal.bend_gain_rad_per_count == 0:
+        raise FrameError("calibration field bend_gain_rad_per_count=0 must be != 0")
+    fmax = _quantum("force_max_n", cal.force_max_n, 10, 0xFFFF)
+    step = _quantum("force_step_n", cal.force_step_n, 100, 0xFF)
+    return _CAL.pack(CALIBRATION_VERSION, cal.r_fixed_ohm, cal.k_n_per_s,
+                     cal.bend_gain_rad_per_count, cal.bend_offset_counts, fmax, step)
+
+
+def decode_calibration(data: bytes) -> TactileCalibration | CalibrationFault:
+    """A calibration payload back into :class:`TactileCalibration`, or why not; never raises.
+
+    Refused as the Nano refuses a write: a length other than 20, another version, a float
+    that is not finite, ``r_fixed_ohm`` or ``k_n_per_s`` not > 0, a zero bend gain, a zero
+    force limit or step.
+    """
+    if len(data) != CALIBRATION_LEN:
+        return CalibrationFault.LENGTH
+    version, r, k, gain, offset, fmax, step = _CAL.unpack(bytes(data))
+    if version != CALIBRATION_VERSION:
+        return CalibrationFault.VERSION
+    if not all(math.isfinite(x) for x in (r, k, gain, offset)):
+        return CalibrationFault.RANGE
+    if r <= 0 or k <= 0 or gain == 0 or fmax == 0 or step == 0:
+        return CalibrationFault.RANGE
+    return TactileCalibration(r_fixed_ohm=r, k_n_per_s=k, force_max_n=fmax / 10,
+                              force_step_n=step / 100, adc_max=ADC_MAX,
+                              bend_gain_rad_per_count=gain, bend_offset_counts=offset)
+
+
+def calibration_differences(device: TactileCalibration, wanted: TactileCalibration
+                            ) -> list[tuple[str, float, float]]:
+    """Fields where the device's constants differ from ``wanted`` once both are put through
+    the wire encoding (so float32 rounding is not a difference): (name, device, wanted)."""
+    out = []
+    for name in ("r_fixed_ohm", "k_n_per_s", "force_max_n", "force_step_n", "adc_max",
+                 "bend_gain_rad_per_count", "bend_offset_counts"):
+        a, b = getattr(device, name), getattr(wanted, name)
+        if name in ("r_fixed_ohm", "k_n_per_s", "bend_gain_rad_per_count", "bend_offset_counts"):
+            same = struct.pack("<f", a) == struct.pack("<f", b)
+        else:
+            same = abs(a - b) <= 1e-9
+        if not same:
+            out.append((name, a, b))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceInfo:
+    """The Nano's device-info characteristic (4 bytes, little-endian)::
+
+        u8 notification format version | u8 calibration format version |
+        u16 firmware version (major << 8 | minor)
+    """
+
+    format_version: int
+    calibration_version: int
+    firmware_version: int
+
+    @property
+    def firmware(self) -> str:
+        """``major.minor``."""
+        return f"{self.firmware_version >> 8}.{self.firmware_version & 0xFF}"
+
+
+def encode_device_info(info: DeviceInfo) -> bytes:
+    """The device-info payload; raises :class:`FrameError` for a field that does not fit."""
+    for name, hi in (("format_version", 0xFF), ("calibration_version", 0xFF),
+                     ("firmware_version", 0xFFFF)):
+        _check_int(name, getattr(info, name), 0, hi)
+    return _INFO.pack(info.format_version, info.calibration_version, info.firmware_version)
+
+
+def decode_device_info(data: bytes) -> DeviceInfo | None:
+    """The device-info payload back; None for a wrong length. Never raises."""
+    if len(data) != DEVICE_INFO_LEN:
+        return None
+    return DeviceInfo(*_INFO.unpack(bytes(data)))
+
+
+# Over UDP (the SIL endpoint, or a BLE-to-UDP bridge) the GATT reads and writes become
+# request datagrams to the Nano's UDP port, each answered by one reply datagram to its sender.
+# A reply's first byte has bit 7 set, so it is never a notification (whose header is 0x1n).
+UDP_SUBSCRIBE = 0x01
+"""Subscribe to notifications (``tacplan.hardware.eleven.TACTILE_SUBSCRIBE``); no reply."""
+UDP_CAL_READ = 0x02
+"""Read the calibration: ``02`` -> ``82 | payload``."""
+UDP_CAL_WRITE = 0x03
+"""Write the calibration: ``03 | payload`` -> ``82 | the payload now stored`` (the old one
+when the write was refused)."""
+UDP_INFO_READ = 0x04
+"""Read the device info: ``04`` -> ``84 | info``."""
+UDP_CAL_REPLY = 0x82
+UDP_INFO_REPLY = 0x84
+
+
+def encode_cal_write_request(cal: TactileCalibration) -> bytes:
+    """The UDP datagram writing ``cal``; raises :class:`FrameError` like encode_calibration."""
+    return bytes((UDP_CAL_WRITE,)) + encode_calibration(cal)
+
+
+def decode_udp_reply(data: bytes) -> tuple[int, bytes] | None:
+    """``(reply kind, payload)`` of a calibration or info reply, None for anything else
+    (a notification, a short or unknown datagram). Never raises."""
+    if len(data) == 1 + CALIBRATION_LEN and data[0] == UDP_CAL_REPLY:
+        return UDP_CAL_REPLY, bytes(data[1:])
+    if len(data) == 1 + DEVICE_INFO_LEN and data[0] == UDP_INFO_REPLY:
+        return UDP_INFO_REPLY, bytes(data[1:])
+    return None
 
 
 # ---------------------------------------------------------------------------------------------

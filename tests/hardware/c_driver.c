@@ -11,6 +11,7 @@
  *   tac_notif N (SEQ T_US FSR BEND FLAGS)*N | tac_notif_dec HEX
  *   ctrl_pack TYPE SEQ FIELDS... | ctrl_feed HEX
  *   vesc NAME [ARG] | vesc_frame HEX | vesc_unpack HEX
+ *   cal_check HEX (a payload judged and re-packed) | cal_default | info FW_VERSION
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -163,7 +164,8 @@ static void run_line(char *line) {
     }
     if (ntok == 0) return;
     if (ntok >= 2 && strcmp(tok[0], "vesc") != 0 && strcmp(tok[0], "tac_pack") != 0 &&
-        strcmp(tok[0], "tac_notif") != 0 && strcmp(tok[0], "ctrl_pack") != 0) {
+        strcmp(tok[0], "tac_notif") != 0 && strcmp(tok[0], "ctrl_pack") != 0 &&
+        strcmp(tok[0], "info") != 0) {
         n = parse_hex(tok[1], in, sizeof in);
         if (n < 0) {
             puts("ERR bad-hex");
@@ -238,6 +240,16 @@ static void run_line(char *line) {
         }
         printf("|%lu %lu\n", (unsigned long)rx.frames_ok, (unsigned long)rx.errors);
         return;
+    } else if (strcmp(tok[0], "cal_check") == 0) {
+        tp_calibration_t c;
+        r = tp_cal_unpack(in, (size_t)n, &c);
+        if (r == TP_OK) r = tp_cal_pack(&c, out, sizeof out);
+    } else if (strcmp(tok[0], "cal_default") == 0) {
+        tp_calibration_t c;
+        tp_cal_default(&c);
+        r = tp_cal_pack(&c, out, sizeof out);
+    } else if (strcmp(tok[0], "info") == 0 && ntok == 2) {
+        r = tp_info_pack((uint16_t)strtoul(tok[1], NULL, 10), out, sizeof out);
     } else if (strcmp(tok[0], "vesc") == 0) {
         r = run_vesc(tok, ntok, out);
     } else if (strcmp(tok[0], "vesc_frame") == 0) {

@@ -386,3 +386,32 @@ def test_cobs_cross_decode(driver):
     for d, e in zip(datas, enc, strict=True):
         assert e == cobs_encode(d).hex()
         assert cobs_decode(bytes.fromhex(e)) == d
+
+
+# ---- the Nano's calibration and device-info payloads ------------------------------------------
+
+
+def test_calibration_vectors_in_c(driver):
+    rows = _rows("calibration.txt")
+    out = driver.run([f"cal_check {payload}" for payload, _ in rows])
+    for (payload, verdict), got in zip(rows, out, strict=True):
+        assert got == (payload if verdict == "ok" else f"ERR {verdict}")
+        py = tc.decode_calibration(bytes.fromhex(payload))
+        assert (verdict == "ok") == isinstance(py, tc.TactileCalibration)
+    assert driver.run(["cal_default"]) == [tc.encode_calibration(tc.TactileCalibration()).hex()]
+    assert driver.run(["info 258"]) == [tc.encode_device_info(tc.DeviceInfo(1, 1, 258)).hex()]
+
+
+def test_calibration_judged_alike_on_random_payloads(driver):
+    rng = np.random.default_rng(6)
+    good = tc.encode_calibration(tc.TactileCalibration())
+    payloads = []
+    for _ in range(300):
+        b = bytearray(good)
+        for _ in range(int(rng.integers(1, 4))):
+            b[int(rng.integers(0, len(b)))] = int(rng.integers(0, 256))
+        payloads.append(bytes(b))
+    out = driver.run([f"cal_check {p.hex()}" for p in payloads])
+    for p, got in zip(payloads, out, strict=True):
+        py = tc.decode_calibration(p)
+        assert (got == p.hex()) == isinstance(py, tc.TactileCalibration), (p.hex(), got)

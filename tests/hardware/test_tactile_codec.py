@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from tacplan.errors import FrameError
 from tacplan.hardware import tactile_codec as tc
@@ -298,3 +301,111 @@ def test_stream_device_reboot_is_not_loss():
     assert stream.seq.resyncs == 1
     assert stream.clock.resets == 1
     assert math.isclose(out[0].t_s, 101.0)
+
+
+# ---- the calibration and device-info characteristics ------------------------------------------
+
+# The default calibration, byte by byte: version 1; 10000.0 = 0x461c4000, 29400.0 = 0x46e5b000,
+# 0.001 ~ 0x3a83126f, 0.0 (IEEE-754 binary32, little-endian); 98 N = 980 dN = 0x03d4; 0.1 N =
+# 10 cN.
+CAL_DEFAULT_BYTES = bytes.fromhex("01 00401c46 00b0e546 6f12833a 00000000 d403 0a")
+
+
+def test_calibration_known_bytes():
+    assert tc.encode_calibration(TactileCalibration()) == CAL_DEFAULT_BYTES
+    assert len(CAL_DEFAULT_BYTES) == tc.CALIBRATION_LEN == 20
+    back = tc.decode_calibration(CAL_DEFAULT_BYTES)
+    assert isinstance(back, TactileCalibration)
+    assert back.r_fixed_ohm == 10000.0 and back.k_n_per_s == 29400.0
+    assert back.force_max_n == 98.0 and back.force_step_n == 0.1 and back.adc_max == 4095
+    assert back.bend_gain_rad_per_count == pytest.approx(1e-3, rel=1e-7)
+    assert tc.calibration_differences(back, TactileCalibration()) == []
+
+
+_f32 = st.floats(min_value=0.5, max_value=1e9, allow_nan=False, width=32)
+
+
+@given(_f32, _f32, st.floats(-1024.0, 1024.0, width=32).filter(lambda x: x != 0),
+       st.floats(-32768.0, 32768.0, width=32), st.integers(1, 0xFFFF), st.integers(1, 0xFF))
+def test_calibration_round_trip(r, k, gain, offset, fmax_dn, step_cn):
+    cal = TactileCalibration(r_fixed_ohm=r, k_n_per_s=k, force_max_n=fmax_dn / 10,
+                             force_step_n=step_cn / 100, bend_gain_rad_per_count=gain,
+                             bend_offset_counts=offset)
+    data = tc.encode_calibration(cal)
+    assert tc.decode_calibration(data) == cal  # float32 values come back exactly
+    assert tc.calibration_differences(tc.decode_calibration(data), cal) == []
+
+
+def test_calibration_differences_name_the_fields():
+    dev = TactileCalibration()
+    want = TactileCalibration(k_n_per_s=31000.0, bend_offset_counts=12.0)
+    names = [d[0] for d in tc.calibration_differences(dev, want)]
+    assert names == ["k_n_per_s", "bend_offset_counts"]
+    # a float64 value that rounds to the same float32 is not a difference
+    assert tc.calibration_differences(
+        TactileCalibration(bend_gain_rad_per_count=float(np.float32(1e-3))),
+        TactileCalibration()) == []
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"r_fixed_ohm": 0.0}, "r_fixed_ohm"),
+        ({"k_n_per_s": math.inf}, "k_n_per_s"),
+        ({"bend_gain_rad_per_count": 0.0}, "bend_gain_rad_per_count"),
+        ({"bend_offset_counts": math.nan}, "bend_offset_counts"),
+        ({"force_max_n": 98.05}, "force_max_n"),
+        ({"force_step_n": 0.0}, "force_step_n"),
+        ({"force_step_n": 3.0}, "force_step_n"),
+        ({"adc_max": 1023}, "adc_max"),
+    ],
+)
+def test_calibration_encoder_rejects_naming_the_field(kw, field):
+    with pytest.raises(FrameError, match=field):
+        tc.encode_calibration(TactileCalibration(**kw))
+
+
+def _patched(offset: int, fmt: str, value) -> bytes:
+    b = bytearray(CAL_DEFAULT_BYTES)
+    struct.pack_into(fmt, b, offset, value)
+    return bytes(b)
+
+
+@pytest.mark.parametrize(
+    ("data", "fault"),
+    [
+        (CAL_DEFAULT_BYTES[:-1], tc.CalibrationFault.LENGTH),
+        (CAL_DEFAULT_BYTES + b"\x00", tc.CalibrationFault.LENGTH),
+        (b"\x02" + CAL_DEFAULT_BYTES[1:], tc.CalibrationFault.VERSION),
+        (_patched(1, "<f", -1.0), tc.CalibrationFault.RANGE),
+        (_patched(5, "<f", math.nan), tc.CalibrationFault.RANGE),
+        (_patched(9, "<f", 0.0), tc.CalibrationFault.RANGE),
+        (_patched(13, "<f", math.inf), tc.CalibrationFault.RANGE),
+        (_patched(17, "<H", 0), tc.CalibrationFault.RANGE),
+        (_patched(19, "<B", 0), tc.CalibrationFault.RANGE),
+    ],
+)
+def test_calibration_decoder_refuses(data, fault):
+    assert tc.decode_calibration(data) is fault
+
+
+@given(st.binary(min_size=20, max_size=20))
+def test_calibration_decoder_never_raises_and_accepts_only_encodable(data):
+    res = tc.decode_calibration(data)
+    if isinstance(res, TactileCalibration):
+        assert tc.encode_calibration(res) == data
+
+
+def test_device_info_and_udp_replies():
+    info = tc.DeviceInfo(1, 1, 0x0102)
+    data = tc.encode_device_info(info)
+    assert data == bytes.fromhex("01 01 02 01") and tc.decode_device_info(data) == info
+    assert info.firmware == "1.2" and tc.decode_device_info(data[:3]) is None
+    with pytest.raises(FrameError, match="firmware_version"):
+        tc.encode_device_info(tc.DeviceInfo(1, 1, 0x10000))
+    assert tc.encode_cal_write_request(TactileCalibration()) == b"\x03" + CAL_DEFAULT_BYTES
+    assert tc.decode_udp_reply(b"\x82" + CAL_DEFAULT_BYTES) == (0x82, CAL_DEFAULT_BYTES)
+    assert tc.decode_udp_reply(b"\x84" + data) == (0x84, data)
+    notif = encode_notification([RawTactileSample(1, 2, 3, 4)])
+    for other in (notif, b"\x82", b"\x84" + data + b"\x00", b"", b"\x02"):
+        assert tc.decode_udp_reply(other) is None

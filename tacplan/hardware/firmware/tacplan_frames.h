@@ -239,6 +239,86 @@ static inline int tp_tactile_notification_count(const uint8_t *in, size_t len) {
     return (int)n;
 }
 
+/* ---- calibration and device-info characteristics (Nano 33 BLE) ------------------------- */
+
+#define TP_CAL_VERSION 1
+#define TP_CAL_LEN 20
+#define TP_INFO_LEN 4
+
+/* The calibration constants the Pi's tactile_codec.TactileCalibration uses (adc_max is the
+ * 12-bit ADC's 4095 in format 1). The Nano only stores them; the Pi applies them. */
+typedef struct {
+    float r_fixed_ohm;
+    float k_n_per_s;
+    float bend_gain_rad_per_count;
+    float bend_offset_counts;
+    uint16_t force_max_dn;  /* force_max_n in 0.1 N */
+    uint8_t force_step_cn;  /* force_step_n in 0.01 N */
+} tp_calibration_t;
+
+/* 1 when f is finite (exponent not all ones). */
+static inline int tp_float_finite(float f) {
+    return (tp_float_bits(f) & 0x7F800000u) != 0x7F800000u;
+}
+
+static inline int tp_cal_validate(const tp_calibration_t *c) {
+    if (!tp_float_finite(c->r_fixed_ohm) || !tp_float_finite(c->k_n_per_s) ||
+        !tp_float_finite(c->bend_gain_rad_per_count) || !tp_float_finite(c->bend_offset_counts))
+        return TP_ERR_RANGE;
+    if (!(c->r_fixed_ohm > 0.0f) || !(c->k_n_per_s > 0.0f)) return TP_ERR_RANGE;
+    if (c->bend_gain_rad_per_count == 0.0f) return TP_ERR_RANGE;
+    if (c->force_max_dn == 0 || c->force_step_cn == 0) return TP_ERR_RANGE;
+    return TP_OK;
+}
+
+/* 20 bytes, little-endian: version | f32 r | f32 k | f32 gain | f32 offset | u16 fmax | u8 step */
+static inline int tp_cal_pack(const tp_calibration_t *c, uint8_t *out, size_t cap) {
+    int r = tp_cal_validate(c);
+    if (r != TP_OK) return r;
+    if (cap < TP_CAL_LEN) return TP_ERR_CAPACITY;
+    out[0] = TP_CAL_VERSION;
+    tp_put_u32le(out + 1, tp_float_bits(c->r_fixed_ohm));
+    tp_put_u32le(out + 5, tp_float_bits(c->k_n_per_s));
+    tp_put_u32le(out + 9, tp_float_bits(c->bend_gain_rad_per_count));
+    tp_put_u32le(out + 13, tp_float_bits(c->bend_offset_counts));
+    tp_put_u16le(out + 17, c->force_max_dn);
+    out[19] = c->force_step_cn;
+    return TP_CAL_LEN;
+}
+
+/* Judge a written payload as the Pi's decode_calibration does: TP_OK, TP_ERR_LENGTH,
+ * TP_ERR_VERSION or TP_ERR_RANGE. */
+static inline int tp_cal_unpack(const uint8_t *in, size_t len, tp_calibration_t *c) {
+    if (len != TP_CAL_LEN) return TP_ERR_LENGTH;
+    if (in[0] != TP_CAL_VERSION) return TP_ERR_VERSION;
+    c->r_fixed_ohm = tp_bits_float(tp_get_u32le(in + 1));
+    c->k_n_per_s = tp_bits_float(tp_get_u32le(in + 5));
+    c->bend_gain_rad_per_count = tp_bits_float(tp_get_u32le(in + 9));
+    c->bend_offset_counts = tp_bits_float(tp_get_u32le(in + 13));
+    c->force_max_dn = tp_get_u16le(in + 17);
+    c->force_step_cn = in[19];
+    return tp_cal_validate(c);
+}
+
+/* The defaults of TactileCalibration(): 10 kOhm, 29 400 N/S, 1 mrad/count, 98 N, 0.1 N. */
+static inline void tp_cal_default(tp_calibration_t *c) {
+    c->r_fixed_ohm = 10000.0f;
+    c->k_n_per_s = 29400.0f;
+    c->bend_gain_rad_per_count = 0.001f;
+    c->bend_offset_counts = 0.0f;
+    c->force_max_dn = 980;
+    c->force_step_cn = 10;
+}
+
+/* Device info: u8 notification format | u8 calibration format | u16 firmware (major << 8 | minor) */
+static inline int tp_info_pack(uint16_t firmware_version, uint8_t *out, size_t cap) {
+    if (cap < TP_INFO_LEN) return TP_ERR_CAPACITY;
+    out[0] = TP_TACTILE_VERSION;
+    out[1] = TP_CAL_VERSION;
+    tp_put_u16le(out + 2, firmware_version);
+    return TP_INFO_LEN;
+}
+
 /* ---- control frames (Pi <-> ESP32, UDP or serial) -------------------------------------- */
 
 #define TP_CTRL_VERSION 1
