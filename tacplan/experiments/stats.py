@@ -29,6 +29,11 @@ columns. Only ``status == "ok"`` rows with a finite outcome enter a test. α = 0
   tier, Welch t-test (``scipy.stats.ttest_ind(equal_var=False)``), p-values adjusted by Holm
   within the family of a tier (``statsmodels.stats.multitest.multipletests(method="holm")``):
   sorted ``p₍ᵢ₎`` → ``min(1, max_{j ≤ i} (m − j + 1)·p₍ⱼ₎)``.
+- **Predictive validity of Tactile Traversability** (:func:`predictive_validity`): per tier
+  and overall, ROC AUC of the early TT and of two baselines (early contact rate, early dwell
+  fraction; negated so that larger = more traversable) against success
+  (``AUC = U / (n₁ n₀)``, U of Mann–Whitney), and R² of traversal time on each predictor
+  over the successful trials.
 """
 
 from __future__ import annotations
@@ -432,6 +437,115 @@ def pairwise_contrasts(df: pd.DataFrame, metric: str = "rate_of_advance_mps",
             f["reject"] = bool(math.isfinite(pa) and pa < alpha)
         out.extend(fam)
     return out
+
+
+# ----------------------------------------------------------------------------- TT validity
+
+#: The predictors of :func:`predictive_validity`: (column, sign, label). The sign orients a
+#: predictor so that larger = more traversable: TT as is (a wider confirmed bottleneck), the
+#: early contact rate and the early dwell fraction negated (more contacts per second, more
+#: time standing still = harder going).
+PREDICTORS: tuple[tuple[str, int, str], ...] = (
+    ("tt_early_m", 1, "TT at 25 % (m)"),
+    ("contact_rate_early_hz", -1, "contact rate, first 25 % (1/s), negated"),
+    ("dwell_early_frac", -1, "dwell fraction, first 25 %, negated"),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class PredictiveValidity:
+    """How well one early predictor foretells the outcome in one ``scope`` (a lighting tier
+    or ``"all"``): ROC ``auc`` against success over ``n`` trials (``n_success`` of them
+    successful) and ``r2`` of the least-squares line of traversal time (``time_s``) on the
+    predictor over ``n_time`` successful trials. NaN with a ``note`` where it cannot be
+    computed (one class only; fewer than 3 points or a constant for R²)."""
+
+    scope: str
+    predictor: str
+    sign: int
+    n: int
+    n_success: int
+    auc: float
+    n_time: int
+    r2: float
+    note: str = ""
+
+
+def _success_bool(s: pd.Series) -> np.ndarray:
+    return s.map(lambda v: str(v).strip().lower() in ("true", "1", "1.0")).to_numpy(bool)
+
+
+def predictive_validity(df: pd.DataFrame,
+                        predictors: Sequence[tuple[str, int, str]] = PREDICTORS
+                        ) -> tuple[PredictiveValidity, ...]:
+    """ROC AUC and R² of each early predictor (:data:`PREDICTORS` whose column ``df`` has),
+    per lighting tier and over all tiers (``status == "ok"`` rows).
+
+    - ``AUC`` of ``sign · x`` against ``success``: :func:`metrics.auc` (Mann–Whitney,
+      ties ½) on the ranks of ``sign · x`` — a monotone map, so the AUC is unchanged, and
+      ``-inf`` (TT unreachable so far) ranks lowest, tied with the other ``-inf``; NaN
+      predictor values are dropped. AUC > ½: larger predictor, more successes.
+    - ``R²`` of ``time_s ≈ a + b·x`` over successful trials with finite ``x`` and
+      ``time_s`` (:func:`metrics.r_squared`; the sign does not change it).
+
+    Returns one :class:`PredictiveValidity` per (scope, predictor), scopes in the order
+    indoor, outdoor, dark (those present, then any other), ``all``. Raises InputError when
+    ``df`` lacks ``success``, ``time_s`` or ``lighting``."""
+    from tacplan.experiments.metrics import auc, r_squared
+
+    for c in ("success", "time_s", "lighting"):
+        if c not in df.columns:
+            raise InputError(f"predictive validity: results lack the column {c!r}")
+    d = ok_rows(df)
+    present = list(dict.fromkeys(d["lighting"].astype(str)))
+    tiers = [t for t in ("indoor", "outdoor", "dark") if t in present]
+    tiers += sorted(t for t in present if t not in tiers)
+    out = []
+    for scope in [*tiers, "all"]:
+        part = d if scope == "all" else d[d["lighting"].astype(str) == scope]
+        succ_all = _success_bool(part["success"])
+        time_all = pd.to_numeric(part["time_s"], errors="coerce").to_numpy(np.float64)
+        for col, sign, _label in predictors:
+            if col not in part.columns:
+                continue
+            x = sign * pd.to_numeric(part[col], errors="coerce").to_numpy(np.float64)
+            keep = ~np.isnan(x)
+            xs, ys = x[keep], succ_all[keep]
+            notes = []
+            try:
+                a = auc(sps.rankdata(xs), ys)
+            except ValueError:
+                a = math.nan
+                notes.append("AUC needs successes and failures")
+            sel = ys & np.isfinite(xs) & np.isfinite(time_all[keep])
+            try:
+                r2 = r_squared(xs[sel], time_all[keep][sel])
+            except ValueError:
+                r2 = math.nan
+                notes.append("R² needs >= 3 successful trials with varying values")
+            out.append(PredictiveValidity(scope, col, sign, int(xs.size), int(ys.sum()), a,
+                                          int(sel.sum()), r2, "; ".join(notes)))
+    return tuple(out)
+
+
+def roc_curve(scores: Sequence[float] | np.ndarray, outcomes: Sequence[bool] | np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The ROC curve of ``scores`` (larger = positive; ``±inf`` allowed, NaN dropped)
+    against binary ``outcomes``: ``(fpr, tpr)`` from ``(0, 0)`` to ``(1, 1)``, one step per
+    distinct score, thresholds descending. Its trapezoid area is the AUC of
+    :func:`metrics.auc` (ties give a diagonal segment, i.e. ½). Raises ValueError without
+    both classes."""
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    y = np.asarray(outcomes, dtype=bool).ravel()
+    keep = ~np.isnan(s)
+    s, y = s[keep], y[keep]
+    npos, nneg = int(y.sum()), int((~y).sum())
+    if npos == 0 or nneg == 0:
+        raise ValueError("roc_curve: needs at least one positive and one negative outcome")
+    thr = np.unique(s)[::-1]
+    tp = np.array([np.count_nonzero(y & (s >= t)) for t in thr], dtype=np.float64)
+    fp = np.array([np.count_nonzero(~y & (s >= t)) for t in thr], dtype=np.float64)
+    return np.concatenate([[0.0], fp / nneg]), np.concatenate([[0.0], tp / npos])
 
 
 # ----------------------------------------------------------------------------- all

@@ -7,11 +7,14 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
 from statsmodels.stats.weightstats import ttost_ind
 
+from tacplan.errors import InputError
 from tacplan.experiments import stats as S
 
 
@@ -314,3 +317,109 @@ def test_complete_subjects_give_the_balanced_core_to_anovarm():
     doc = S.analyse(unbalanced)
     assert doc["anova_rate_of_advance_complete"]["subjects"] == 5
     assert "complete subjects" in S.summary_text(doc)
+
+
+# ----------------------------------------------------------------------------- TT validity
+
+
+def validity_frame(tt, success, time_s=None, lighting="dark", **extra) -> pd.DataFrame:
+    n = len(tt)
+    return pd.DataFrame({"algorithm": "m3", "lighting": lighting, "course": "c",
+                         "replicate": range(n), "status": "ok", "success": success,
+                         "time_s": time_s if time_s is not None else np.linspace(10, 20, n),
+                         "tt_early_m": tt, **extra})
+
+
+def _pv(rows, scope, predictor):
+    (v,) = [r for r in rows if r.scope == scope and r.predictor == predictor]
+    return v
+
+
+def test_predictive_validity_hand_computed_auc_with_ties_and_unreachable_tt():
+    # successes: 0.1, 0.3, -inf; failures: 0.05, -inf, 0.1 → pairs won 2.5 + 3 + 0.5 of 9
+    d = validity_frame([0.1, 0.05, -math.inf, 0.1, 0.3, -math.inf],
+                       [True, False, False, False, True, True])
+    v = _pv(S.predictive_validity(d), "all", "tt_early_m")
+    assert v.auc == pytest.approx(6 / 9)
+    assert (v.n, v.n_success, v.sign) == (6, 3, 1)
+
+
+def test_predictive_validity_hand_computed_r2_and_baseline_orientation():
+    # successes' (tt, time): (0.1, 10), (0.2, 8), (0.3, 7): r² = 0.09 / (0.02 · 14/3) = 27/28
+    d = validity_frame([0.1, 0.2, 0.3, 0.0], [True, True, True, False], [10.0, 8.0, 7.0, 30.0],
+                       contact_rate_early_hz=[1.0, 2.0, 3.0, 4.0],
+                       dwell_early_frac=[0.4, 0.3, 0.2, 0.1])
+    rows = S.predictive_validity(d)
+    tt = _pv(rows, "dark", "tt_early_m")
+    assert tt.r2 == pytest.approx(27 / 28) and tt.n_time == 3
+    # more contacts and more dwell mean harder going: negated, the fewest contacts (the
+    # failure has the most) give AUC 1; the failure dwells least, so dwell gives AUC 0
+    assert _pv(rows, "dark", "contact_rate_early_hz").auc == 1.0
+    assert _pv(rows, "dark", "contact_rate_early_hz").sign == -1
+    assert _pv(rows, "dark", "dwell_early_frac").auc == 0.0
+    assert [r.scope for r in rows] == ["dark"] * 3 + ["all"] * 3
+
+
+def test_predictive_validity_against_scipy_per_tier():
+    rng = np.random.default_rng(3)
+    parts = []
+    for tier in ("indoor", "outdoor", "dark"):
+        n = 25
+        tt = np.round(rng.normal(0.1, 0.05, n), 2)  # rounded: ties
+        tt[:2] = -math.inf
+        succ = tt + rng.normal(0, 0.05, n) > 0.08
+        parts.append(validity_frame(tt, succ, rng.uniform(30, 90, n), tier,
+                                    contact_rate_early_hz=rng.uniform(0, 3, n),
+                                    dwell_early_frac=rng.uniform(0, 1, n)))
+    d = pd.concat(parts, ignore_index=True)
+    rows = S.predictive_validity(d)
+    for scope in ("indoor", "outdoor", "dark", "all"):
+        part = d if scope == "all" else d[d["lighting"] == scope]
+        y = part["success"].to_numpy(bool)
+        for col, sign, _ in S.PREDICTORS:
+            x = sign * part[col].to_numpy(float)
+            u = sps.mannwhitneyu(x[y], x[~y]).statistic
+            v = _pv(rows, scope, col)
+            assert v.auc == pytest.approx(u / (y.sum() * (~y).sum()), abs=1e-12)
+            fin = y & np.isfinite(x)
+            ref = sps.linregress(x[fin], part["time_s"].to_numpy(float)[fin]).rvalue ** 2
+            assert v.r2 == pytest.approx(ref, rel=1e-9) and v.n_time == fin.sum()
+
+
+def test_predictive_validity_degenerate_cases():
+    one_class = validity_frame([0.1, 0.2, 0.3], [True, True, True])
+    v = _pv(S.predictive_validity(one_class), "all", "tt_early_m")
+    assert math.isnan(v.auc) and "successes and failures" in v.note
+    assert v.r2 == pytest.approx(sps.linregress([0.1, 0.2, 0.3],
+                                                np.linspace(10, 20, 3)).rvalue ** 2)
+    few = validity_frame([0.1, 0.2, 0.3], [True, False, True])
+    assert math.isnan(_pv(S.predictive_validity(few), "all", "tt_early_m").r2)
+    nan_pred = validity_frame([0.1, math.nan, 0.3, 0.0], [True, False, True, False])
+    assert _pv(S.predictive_validity(nan_pred), "all", "tt_early_m").n == 3
+    assert S.predictive_validity(one_class.drop(columns="tt_early_m")) == ()
+    failed = one_class.assign(status=["ok", "failed", "ok"])
+    assert _pv(S.predictive_validity(failed), "all", "tt_early_m").n == 2
+    with pytest.raises(InputError, match="time_s"):
+        S.predictive_validity(one_class.drop(columns="time_s"))
+
+
+@given(st.lists(st.tuples(st.sampled_from([-math.inf, 0.0, 0.1, 0.2, 0.5]), st.booleans()),
+                min_size=2, max_size=30))
+def test_auc_of_negated_scores_is_the_complement_and_roc_area_is_the_auc(pairs):
+    x = np.array([p[0] for p in pairs])
+    y = np.array([p[1] for p in pairs])
+    if y.all() or not y.any():
+        return
+    d = validity_frame(x, y)
+    up = _pv(S.predictive_validity(d), "all", "tt_early_m").auc
+    down = _pv(S.predictive_validity(d, (("tt_early_m", -1, ""),)), "all", "tt_early_m").auc
+    assert up + down == pytest.approx(1.0)
+    fpr, tpr = S.roc_curve(x, y)
+    assert fpr[0] == tpr[0] == 0.0 and fpr[-1] == tpr[-1] == 1.0
+    assert np.all(np.diff(fpr) >= 0) and np.all(np.diff(tpr) >= 0)
+    assert np.trapezoid(tpr, fpr) == pytest.approx(up)
+
+
+def test_roc_curve_needs_both_classes():
+    with pytest.raises(ValueError, match="positive and one negative"):
+        S.roc_curve([0.1, 0.2], [True, True])
