@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "tacplan.cli.compare_cmd",
     "tacplan.cli.eleven_cmd",
     "tacplan.cli.campaign_cmd",
+    "tacplan.cli.describe_cmd",
     "tacplan.cli.report_cmd",
 ]
 
