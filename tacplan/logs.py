@@ -6,7 +6,7 @@ MCAP file with the foxglove-sdk (JSON messages with JSON schemas, viewable in Fo
 hands back the same :class:`LogData` that :func:`read_log` reads from a file, so metrics are
 computed identically either way. :class:`RunRecorder` is the typed front end the run loop
 calls (value types → payloads, ray decimation, grid rate limit). This is the only module
-importing ``foxglove`` and ``mcap``.
+importing ``foxglove`` and ``mcap`` (with :mod:`tacplan.live`, which starts the server).
 
 Topics (payload fields; every payload but ``/memory`` carries ``t_s``, seconds, the same
 clock as the MCAP ``log_time`` = ``round(t_s·1e9)`` ns; positions in metres in the
@@ -40,6 +40,13 @@ topic               schema                  fields
                                             left_course
 =================== ======================= ==============================================
 
+Beside them, :data:`OPERATOR_TOPICS`: the operator's view of :mod:`tacplan.live`
+(``/scene/robot``, ``/pose``, ``/scene/contacts``, ``/global_path``, ``/scene/frontiers``,
+``/occupancy``) under Foxglove's well-known schema names, rate-limited
+(:attr:`RecordOptions.scene_period_s`), written through :attr:`RunRecorder.operator`. A recorder
+given :class:`~tacplan.live.LiveOptions` also serves everything it records over the Foxglove
+WebSocket protocol (the server is a second sink of the writer's ``foxglove.Context``).
+
 Metadata: one MCAP *metadata record* named ``tacplan.run`` (string keys: ``seed``,
 ``tacplan_version``, ``git_revision``, ``config_digest``, ``config_toml``, ``started_utc``
 and any extra keys such as ``course``, ``policy``, ``lighting``), written before the first
@@ -72,6 +79,7 @@ import numpy as np
 from tacplan import __version__
 from tacplan.atomic import atomic_open
 from tacplan.errors import InputError
+from tacplan.live import SCENE_TOPICS, LiveOptions, OperatorView, Pacer, start_server
 from tacplan.types import (
     Command,
     Contact,
@@ -163,11 +171,18 @@ TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
         "left_course": _BOOL})),
 }
 
+#: The operator's live-view topics (:mod:`tacplan.live`, Foxglove's well-known schemas),
+#: recorded beside :data:`TOPICS` when :attr:`RecordOptions.scene_period_s` ≥ 0.
+OPERATOR_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
+    "/occupancy": ("foxglove.Grid", GRID_SCHEMA), **SCENE_TOPICS}
+
 
 def topic_schema(topic: str) -> tuple[str, dict[str, Any]]:
     """The (schema name, JSON schema) of ``topic``; an open object schema for other topics."""
     if topic in TOPICS:
         return TOPICS[topic]
+    if topic in OPERATOR_TOPICS:
+        return OPERATOR_TOPICS[topic]
     name = "tacplan." + (topic.strip("/").replace("/", ".") or "root")
     return name, {"title": name, "type": "object"}
 
@@ -285,10 +300,18 @@ class McapRecorder:
     channels); channels are created on a topic's first message with the schema of
     :data:`TOPICS`. The metadata record is written at once. Raises :class:`InputError` if
     ``path`` exists and ``overwrite`` is false, ``ValueError`` for a bad option.
+
+    With ``live`` (:class:`~tacplan.live.LiveOptions`) a Foxglove WebSocket server is a
+    second sink of the same context (started before the file is created, so a port in use
+    raises InputError naming it and leaves no file), and each ``/tick`` message is held
+    until wall time catches up with ``live.speed`` × the run's time (the run loop is paced).
+    ``path=None`` with ``live``: the context has the server only. :meth:`close` stops the
+    server; the run loops call it in ``finally``.
     """
 
-    def __init__(self, path: str | os.PathLike, meta: RunMeta,
-                 options: McapOptions = McapOptions(), overwrite: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike | None, meta: RunMeta,
+                 options: McapOptions = McapOptions(), overwrite: bool = False,
+                 live: LiveOptions | None = None) -> None:
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -298,19 +321,30 @@ class McapRecorder:
                              f"expected one of {sorted(comp)}")
         if options.chunk_size_bytes < 1 or not options.flush_period_s >= 0:
             raise ValueError(f"McapOptions {options}: chunk size ≥ 1, flush period ≥ 0")
-        self.path = FsPath(path)
-        if self.path.exists() and not overwrite:
+        if path is None and live is None:
+            raise ValueError("McapRecorder: no path and no live server: nothing to write to")
+        self.path = FsPath(path) if path is not None else None
+        if self.path is not None and self.path.exists() and not overwrite:
             raise InputError(f"{self.path}: log file exists (choose another --out)")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._foxglove = foxglove
         self._ctx = foxglove.Context()
-        self._writer = foxglove.open_mcap(
-            self.path, allow_overwrite=overwrite, context=self._ctx,
-            writer_options=MCAPWriteOptions(
-                compression=comp[options.compression], chunk_size=options.chunk_size_bytes,
-                compression_threads=0))
-        self._writer.write_metadata(METADATA_NAME, meta.to_strings())
-        self._writer.flush()
+        self.server = start_server(self._ctx, live) if live is not None else None
+        self._pacer = Pacer(live.speed) if live is not None else None
+        self._writer = None
+        if self.path is not None:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._writer = foxglove.open_mcap(
+                    self.path, allow_overwrite=overwrite, context=self._ctx,
+                    writer_options=MCAPWriteOptions(
+                        compression=comp[options.compression],
+                        chunk_size=options.chunk_size_bytes, compression_threads=0))
+                self._writer.write_metadata(METADATA_NAME, meta.to_strings())
+                self._writer.flush()
+            except BaseException:
+                if self.server is not None:
+                    self.server.stop()
+                raise
         self._channels: dict[str, Any] = {}
         self._flush_period_s = options.flush_period_s
         self._last_flush_s = -math.inf
@@ -331,23 +365,33 @@ class McapRecorder:
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
         """Log ``payload`` as JSON on ``topic`` at ``t_s``; raises RuntimeError once closed."""
         if self._closed:
-            raise RuntimeError(f"{self.path}: record() after close()")
+            raise RuntimeError(f"{self.path or 'live view'}: record() after close()")
         self._channel(topic).log(_dumps(payload).encode(), log_time=time_ns(t_s))
         self.messages += 1
+        if self._pacer is not None and topic == "/tick":
+            self._pacer.wait(t_s)
+        if self._writer is None:
+            return
         if self._flush_period_s and t_s - self._last_flush_s >= self._flush_period_s:
             if self._last_flush_s != -math.inf:
                 self._writer.flush()
             self._last_flush_s = t_s
 
     def close(self) -> None:
-        """Write the summary and footer (the file is then finished); idempotent."""
+        """Write the summary and footer (the file is then finished) and stop the live
+        server; idempotent."""
         if self._closed:
             return
         self._closed = True
-        for ch in self._channels.values():
-            ch.close()
-        self._writer.close()
-        log.info("%s: wrote %d messages", self.path, self.messages)
+        try:
+            for ch in self._channels.values():
+                ch.close()
+            if self._writer is not None:
+                self._writer.close()
+                log.info("%s: wrote %d messages", self.path, self.messages)
+        finally:
+            if self.server is not None:
+                self.server.stop()
 
     def __enter__(self) -> McapRecorder:
         return self
@@ -358,13 +402,15 @@ class McapRecorder:
 
 class MemoryRecorder:
     """A :class:`Recorder` keeping payloads in memory; :meth:`data` gives the same
-    :class:`LogData` :func:`read_log` would give for the same run."""
+    :class:`LogData` :func:`read_log` would give for the same run. With ``live`` it also
+    serves every message live (a server-only :class:`McapRecorder`, closed with it)."""
 
-    def __init__(self, meta: RunMeta | None = None) -> None:
+    def __init__(self, meta: RunMeta | None = None, live: LiveOptions | None = None) -> None:
         self.meta = meta if meta is not None else RunMeta(seed=None)
         self._messages: dict[str, list[dict[str, Any]]] = {}
         self._times: dict[str, list[int]] = {}
         self._closed = False
+        self.live = McapRecorder(None, self.meta, live=live) if live is not None else None
 
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
         """Append ``payload`` to ``topic``; raises RuntimeError once closed."""
@@ -372,10 +418,14 @@ class MemoryRecorder:
             raise RuntimeError("MemoryRecorder: record() after close()")
         self._messages.setdefault(topic, []).append(payload)
         self._times.setdefault(topic, []).append(time_ns(t_s))
+        if self.live is not None:
+            self.live.record(topic, t_s, payload)
 
     def close(self) -> None:
-        """Mark the recording finished; idempotent."""
+        """Mark the recording finished (and stop the live server); idempotent."""
         self._closed = True
+        if self.live is not None:
+            self.live.close()
 
     def data(self) -> LogData:
         """The recording so far as :class:`LogData` (lists are shared, not copied)."""
@@ -522,17 +572,23 @@ def decode_grid(msg: Mapping[str, Any]) -> GridSnapshot:
 @dataclass(frozen=True, slots=True)
 class RecordOptions:
     """What :class:`RunRecorder` records: ``/rays`` every ``rays_every_n`` calls (0 = never),
-    ``/memory`` at most once per ``memory_period_s`` (0 = every call; negative = never)."""
+    ``/memory`` at most once per ``memory_period_s`` (0 = every call; negative = never),
+    the operator's robot scene and pose (:mod:`tacplan.live`) at most once per
+    ``scene_period_s`` and ``/occupancy`` with each ``/memory`` (negative: no operator
+    topics at all)."""
 
     rays_every_n: int = 1
     memory_period_s: float = 1.0
+    scene_period_s: float = 0.1
 
 
 class RunRecorder:
     """The typed front end of a :class:`Recorder` used by the run loop, one method per topic.
 
     It converts value types to payloads (``encode_*``), decimates ``/rays`` and rate-limits
-    ``/memory``. It adds no state of its own beyond those counters.
+    ``/memory``. It adds no state of its own beyond those counters. ``operator`` writes
+    the operator topics (:class:`~tacplan.live.OperatorView`, rate-limited by
+    ``options.scene_period_s``).
     """
 
     def __init__(self, recorder: Recorder, options: RecordOptions = RecordOptions()) -> None:
@@ -540,6 +596,7 @@ class RunRecorder:
         self.options = options
         self._ray_calls = 0
         self._last_grid_s = -math.inf
+        self.operator = OperatorView(recorder.record, options.scene_period_s)
 
     def tactile(self, samples: Iterable[TactileSample]) -> None:
         """Record each sample on ``/tactile`` at its own time."""

@@ -37,6 +37,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--png", action="store_true",
                    help="draw the true trajectory over the course and the final memory")
     r.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    r.add_argument("--live", action="store_true",
+                   help="serve the run live over the Foxglove WebSocket protocol (open "
+                        "Foxglove → Open connection → Foxglove WebSocket → the ws:// URL "
+                        "printed on stderr); the simulator then runs at real time")
+    r.add_argument("--port", type=int, default=8765,
+                   help="--live: the port to serve on (default 8765; 0: any free port)")
+    r.add_argument("--live-host", default="127.0.0.1", metavar="HOST",
+                   help="--live: the address to bind (default 127.0.0.1; 0.0.0.0 serves "
+                        "other machines)")
+    r.add_argument("--live-speed", type=float, default=1.0, metavar="X",
+                   help="--live: simulated seconds per wall second (default 1 = real time; "
+                        "0 = as fast as the simulator goes)")
     r.set_defaults(func=_run)
     c = sub.add_parser("courses", help="list the shipped courses")
     c.add_argument("--json", action="store_true")
@@ -54,6 +66,19 @@ def _progress_bar(enabled: bool):
         sys.stderr.flush()
 
     return show
+
+
+def _live(args: argparse.Namespace):
+    """``--live``: the live view's options (the URL printed on stderr once it listens)."""
+    if not args.live:
+        return None
+    from tacplan.live import LiveOptions
+
+    def announce(url: str) -> None:
+        print(f"live view: {url} (Foxglove → Open connection → Foxglove WebSocket)",
+              file=sys.stderr, flush=True)
+
+    return LiveOptions(args.live_host, args.port, args.live_speed, announce)
 
 
 def _fresh_outputs(out: Path, stem: str) -> None:
@@ -109,7 +134,7 @@ def _run(args: argparse.Namespace) -> int:
     stem = f"{name}-{args.policy}-{args.lighting}-s{args.seed}"
     spec = TrialSpecIn(course=args.course, policy=args.policy, lighting=args.lighting,
                        seed=args.seed, laps=args.laps, log_path=out / f"{stem}.mcap",
-                       gate=args.gate)
+                       gate=args.gate, live=_live(args))
     spec.check()
     load_course(args.course)  # a bad course fails before any output is created
     _fresh_outputs(out, stem)
@@ -151,7 +176,8 @@ def _explore(args: argparse.Namespace) -> int:
     name = Path(args.course).stem if args.course.endswith(".toml") else args.course
     stem = f"{name}-explore-{args.policy}-{args.lighting}-s{args.seed}"
     spec = ExploreSpecIn(course=args.course, policy=args.policy, lighting=args.lighting,
-                         seed=args.seed, log_path=out / f"{stem}.mcap", gate=args.gate)
+                         seed=args.seed, log_path=out / f"{stem}.mcap", gate=args.gate,
+                         live=_live(args))
     spec.check()
     shortest_egress_m(load_course(args.course), cfg)  # no egress: fail before any output
     _fresh_outputs(out, stem)

@@ -50,6 +50,7 @@ from tacplan.experiments.trial import (
     record_tick,
     trial_spec,
 )
+from tacplan.live import LiveOptions
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
@@ -180,10 +181,13 @@ class ExploreSpecIn:
     time_limit_s: float | None = None  # None: the course's
     frontiers: FrontierParams = field(default_factory=FrontierParams)
     record: RecordOptions = field(default_factory=RecordOptions)
+    live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
 
     def check(self) -> None:
         """Raise InputError naming the field when a value is unusable."""
         algorithm(self.policy, self.gate)
+        if self.live is not None:
+            self.live.check()
         if self.policy not in EXPLORE_POLICIES:
             raise InputError(f"--policy {self.policy!r}: the explore task needs a global "
                              f"layer, one of {', '.join(EXPLORE_POLICIES)}")
@@ -308,9 +312,10 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",
                           lighting=spec.lighting, lux=f"{robot.lux:.3f}", laps="1")
-    sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
-        MemoryRecorder(meta)
+    sink = McapRecorder(spec.log_path, meta, live=spec.live) if spec.log_path is not None \
+        else MemoryRecorder(meta, live=spec.live)
     rec = RunRecorder(sink, spec.record)
+    shown_frontiers: list[Frontier] | None = None
     limit_s = spec.time_limit_s if spec.time_limit_s is not None else course.time_limit_s
     egress, boundary = course.egress, course.boundary
     stuck = StuckDetector(spec.stuck_window_s, spec.stuck_distance_m)
@@ -338,6 +343,10 @@ def run_explore(spec: ExploreSpecIn, config: Config,
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose
             record_tick(rec, world, state, samples, res)
+            if goals.last_frontiers is not shown_frontiers:  # searched again: show them
+                shown_frontiers = goals.last_frontiers
+                rec.operator.frontiers(t, [(f.x_m, f.y_m, f.gain_m2) for f in shown_frontiers],
+                                       goals.current())
             while n_goals < len(goals.history):
                 _, gx, gy, gs = goals.history[n_goals]
                 rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")

@@ -27,6 +27,7 @@ import numpy as np
 from tacplan.config import Config
 from tacplan.errors import InputError
 from tacplan.experiments.metrics import TrialMetrics, TrialSpec, metrics_from_log
+from tacplan.live import LiveOptions
 from tacplan.local.protocol import CameraDetections
 from tacplan.logs import (
     LogData,
@@ -68,10 +69,13 @@ class TrialSpecIn:
     stuck_window_s: float = 10.0
     stuck_distance_m: float = 0.05
     record: RecordOptions = field(default_factory=RecordOptions)
+    live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
 
     def check(self) -> None:
         """Raise InputError naming the field when a value is unusable."""
         algorithm(self.policy, self.gate)  # raises InputError naming a bad policy or gate
+        if self.live is not None:
+            self.live.check()
         if self.lighting not in LIGHTING:
             raise InputError(f"--lighting {self.lighting!r}: must be one of "
                              f"{', '.join(LIGHTING)}")
@@ -134,13 +138,21 @@ def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
                 samples: list[TactileSample], res: TickResult) -> None:
     """Record what every task logs for one tick: samples, contacts, odometry and truth,
     the command, the rays and their costs, the speed limit, replans and new paths, the
-    memory grid when due, the tick timing and any fault."""
+    memory grid when due, the tick timing and any fault; and the operator's view of them
+    (:mod:`tacplan.live`: robot scene and pose, contacts, path, occupancy grid)."""
     t = state.t_s
     rec.tactile(samples)
     if res.update is not None:
         rec.contacts(res.update.contacts)
+        rec.operator.contacts(res.update.contacts)
     rec.state(state)
     rec.command(t, res.command)
+    if rec.operator.due(t):  # the operator's robot scene and pose (tacplan.live)
+        k, body, pose = world.kinematics, world.config.robot, state.odom
+        bend = samples[-1].bend_rad if samples else 0.0
+        rec.operator.robot(t, pose, body.length_m, body.width_m, k.mount_world(pose),
+                           k.tip_world(pose, state.joint_rad, bend), bool(state.body_contact),
+                           res.limit)
     if res.rays is not None and res.decision is not None:
         rec.rays(t, res.rays, res.decision.costs, res.decision.index, state.odom.yaw_rad)
     if res.limit is not None:
@@ -150,8 +162,11 @@ def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
                                f"expansions {res.replan.time_ms:.2f} ms")
     if res.new_path is not None:
         rec.path(t, res.new_path)
+        rec.operator.path(t, res.new_path)
     if rec.memory_due(t):
-        rec.memory(t, world.geometry, world.memory.values(), world.occupancy.probability())
+        occupancy = world.occupancy.probability()
+        rec.memory(t, world.geometry, world.memory.values(), occupancy)
+        rec.operator.grid(t, world.geometry, occupancy)
     rec.tick(t, res.duration_ns, time.process_time(), time.perf_counter())
     if res.fault is not None:
         rec.fault(t, "exception", res.fault)
@@ -190,8 +205,8 @@ def run_trial(spec: TrialSpecIn, config: Config,
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner),
                           lighting=spec.lighting, lux=f"{robot.lux:.3f}", laps=str(spec.laps))
-    sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
-        MemoryRecorder(meta)
+    sink = McapRecorder(spec.log_path, meta, live=spec.live) if spec.log_path is not None \
+        else MemoryRecorder(meta, live=spec.live)
     rec = RunRecorder(sink, spec.record)
     limit_s = course.time_limit_s * spec.laps
     cam_x = sim_params.camera.mount_x_m
