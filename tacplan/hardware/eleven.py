@@ -80,7 +80,11 @@ TACTILE_NOTIFY_UUID = "7ac7a100-0002-4c3e-9b1d-7ac7e1e7e000"
 """The characteristic notifying tactile frames (format: tactile_codec)."""
 
 CALIBRATION_UUID = "7ac7a100-0003-4c3e-9b1d-7ac7e1e7e000"
-"""The writable calibration characteristic."""
+"""The writable calibration characteristic (payload: tactile_codec.encode_calibration)."""
+
+DEVICE_INFO_UUID = "7ac7a100-0004-4c3e-9b1d-7ac7e1e7e000"
+"""The read-only device-info characteristic (format and firmware versions:
+tactile_codec.DeviceInfo)."""
 
 
 def open_link(spec: LinkSpec, where: str) -> Transport:

@@ -12,14 +12,91 @@
  *   ctrl_pack TYPE SEQ FIELDS... | ctrl_feed HEX
  *   vesc NAME [ARG] | vesc_frame HEX | vesc_unpack HEX
  *   cal_check HEX (a payload judged and re-packed) | cal_default | info FW_VERSION
+ * and the sketches' logic (tacplan_control_logic.h), one whole scenario per line:
+ *   wd TIMEOUT_MS EVENT...   EVENT = hT:SEQ | bT:VBITS:WBITS:GAIT | eT | cT (heartbeat, body
+ *                            command, e-stop, check at time T ms); prints the state after each
+ *   ring START OP...         OP = pSEQ (push) | oN (send and drop up to N oldest)
+ *   samp PERIOD_US (T FSR BEND)...   the samples the sampler builds
+ *   batch WAITING OLDEST_US NOW_US PER_NOTIFY MAX_WAIT_US
+ *   fwd HAS_HB TRIPPED ESTOPPED PAYLOAD_HEX
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "tacplan_control_logic.h"
 #include "tacplan_frames.h"
 
 #define MAXB 4096
+
+static void run_wd(char **tok, int ntok) {
+    tp_wd_t wd;
+    int k;
+    tp_wd_init(&wd, (uint32_t)strtoul(tok[1], NULL, 10));
+    for (k = 2; k < ntok; k++) {
+        char *p = tok[k] + 1, *end;
+        uint32_t t = (uint32_t)strtoul(p, &end, 10);
+        if (tok[k][0] == 'h') {
+            tp_wd_heartbeat(&wd, t, (uint16_t)strtoul(end + 1, NULL, 10));
+        } else if (tok[k][0] == 'b') {
+            char *e2, *e3;
+            float v = tp_bits_float((uint32_t)strtoul(end + 1, &e2, 16));
+            float w = tp_bits_float((uint32_t)strtoul(e2 + 1, &e3, 16));
+            tp_wd_body(&wd, t, v, w, (uint8_t)strtoul(e3 + 1, NULL, 10));
+        } else if (tok[k][0] == 'e') {
+            tp_wd_estop(&wd);
+        } else {
+            tp_wd_check(&wd, t);
+        }
+        if (k > 2) putchar(';');
+        printf("%u %u %08lx %08lx %u %u %u", (unsigned)wd.tripped, (unsigned)wd.estopped,
+               (unsigned long)tp_float_bits(wd.v_mps), (unsigned long)tp_float_bits(wd.omega_radps),
+               (unsigned)wd.gait, (unsigned)wd.hb_seq, (unsigned)tp_wd_status_flags(&wd));
+    }
+    putchar('\n');
+}
+
+static tp_ring_t ring;
+
+static void run_ring(char **tok, int ntok) {
+    int k;
+    tp_ring_init_at(&ring, (uint32_t)strtoul(tok[1], NULL, 10));
+    for (k = 2; k < ntok; k++) {
+        if (k > 2) putchar(';');
+        if (tok[k][0] == 'p') {
+            tp_tactile_sample_t s;
+            memset(&s, 0, sizeof s);
+            s.seq = (uint16_t)strtoul(tok[k] + 1, NULL, 10);
+            printf("%d", tp_ring_push(&ring, &s));
+        } else {
+            uint32_t n = (uint32_t)strtoul(tok[k] + 1, NULL, 10), i;
+            tp_tactile_sample_t s;
+            putchar('[');
+            for (i = 0; i < n && tp_ring_peek(&ring, i, &s); i++) {
+                if (i) putchar(',');
+                printf("%u", (unsigned)s.seq);
+            }
+            putchar(']');
+            tp_ring_drop(&ring, n);
+        }
+    }
+    printf("|%lu %lu\n", (unsigned long)tp_ring_count(&ring), (unsigned long)ring.overruns);
+}
+
+static void run_samp(char **tok, int ntok) {
+    tp_sampler_t sm;
+    int k;
+    tp_sampler_init(&sm, (uint32_t)strtoul(tok[1], NULL, 10));
+    for (k = 2; k + 2 < ntok; k += 3) {
+        tp_tactile_sample_t s;
+        tp_sampler_take(&sm, (uint32_t)strtoul(tok[k], NULL, 10), (int32_t)strtol(tok[k + 1], NULL, 10),
+                        (int32_t)strtol(tok[k + 2], NULL, 10), &s);
+        if (k > 2) putchar(';');
+        printf("%u,%lu,%u,%d,%u", (unsigned)s.seq, (unsigned long)s.t_us, (unsigned)s.fsr_raw,
+               (int)s.bend_raw, (unsigned)s.flags);
+    }
+    putchar('\n');
+}
 
 static int hexval(char c) {
     if (c >= '0' && c <= '9') return c - '0';
@@ -154,15 +231,44 @@ static void print_sample(const tp_tactile_sample_t *s) {
 
 static void run_line(char *line) {
     static uint8_t in[MAXB], out[MAXB];
-    char *tok[128];
+    static char *tok[4096];
     int ntok = 0, r = TP_ERR_TYPE;
     long n = 0;
     char *p = strtok(line, " \t\r\n");
-    while (p && ntok < 128) {
+    while (p && ntok < 4096) {
         tok[ntok++] = p;
         p = strtok(NULL, " \t\r\n");
     }
     if (ntok == 0) return;
+    if (strcmp(tok[0], "wd") == 0 && ntok >= 2) {
+        run_wd(tok, ntok);
+        return;
+    }
+    if (strcmp(tok[0], "ring") == 0 && ntok >= 2) {
+        run_ring(tok, ntok);
+        return;
+    }
+    if (strcmp(tok[0], "samp") == 0 && ntok >= 2) {
+        run_samp(tok, ntok);
+        return;
+    }
+    if (strcmp(tok[0], "batch") == 0 && ntok == 6) {
+        printf("%lu\n", (unsigned long)tp_batch_count(
+                             (uint32_t)strtoul(tok[1], NULL, 10), (uint32_t)strtoul(tok[2], NULL, 10),
+                             (uint32_t)strtoul(tok[3], NULL, 10), (uint32_t)strtoul(tok[4], NULL, 10),
+                             (uint32_t)strtoul(tok[5], NULL, 10)));
+        return;
+    }
+    if (strcmp(tok[0], "fwd") == 0 && ntok == 5) {
+        tp_wd_t wd;
+        long m = parse_hex(tok[4], in, sizeof in);
+        tp_wd_init(&wd, 50);
+        wd.has_hb = (uint8_t)atoi(tok[1]);
+        wd.tripped = (uint8_t)atoi(tok[2]);
+        wd.estopped = (uint8_t)atoi(tok[3]);
+        printf("%d\n", m < 0 ? -1 : tp_vesc_forward_allowed(&wd, in, (size_t)m));
+        return;
+    }
     if (ntok >= 2 && strcmp(tok[0], "vesc") != 0 && strcmp(tok[0], "tac_pack") != 0 &&
         strcmp(tok[0], "tac_notif") != 0 && strcmp(tok[0], "ctrl_pack") != 0 &&
         strcmp(tok[0], "info") != 0) {
@@ -272,7 +378,7 @@ static void run_line(char *line) {
 }
 
 int main(void) {
-    static char line[16384];
+    static char line[262144];
     while (fgets(line, sizeof line, stdin)) {
         run_line(line);
         fflush(stdout);
