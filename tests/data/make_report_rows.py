@@ -1,7 +1,7 @@
 """Write the report fixture: ``report_rows.csv`` and ``report_campaign.json`` beside this file.
 
-A synthetic campaign in the shape of ``tacplan campaign``'s results (columns
-``campaign.ROW_COLUMNS`` plus the TT columns ``tt_early_m``, ``tt_final_m``,
+A synthetic campaign in the shape of ``tacplan campaign``'s results (the campaign's columns
+plus the TT columns ``tt_early_m``, ``tt_final_m``,
 ``contact_rate_early_hz``, ``dwell_early_frac``): M1, M3 and CB-V × Indoor, Outdoor, Dark ×
 6 replicates = 54 trials, one of them (``figure8/m1/dark/005``) a failed trial with empty
 metrics, and two ``tt_early_m = -inf`` (no confirmed path yet at 25 %). Values are drawn from
@@ -17,10 +17,19 @@ from pathlib import Path
 
 import numpy as np
 
-from tacplan.experiments.campaign import ROW_COLUMNS
-
 HERE = Path(__file__).parent
+#: ``campaign.ROW_COLUMNS`` before the TT columns joined them (kept here so the fixture does
+#: not change when the campaign's columns do).
+ROW_COLUMNS = (
+    "order", "block", "key", "course", "algorithm", "lighting", "replicate", "seed",
+    "config_digest", "status", "error", "end", "lux", "success", "rate_of_advance_mps",
+    "rate_of_advance_dhs_mps", "contacts_per_m", "heading_reversals", "command_disagreement",
+    "latency_p50_ms", "latency_p95_ms", "latency_p99_ms", "cpu_share", "time_s", "distance_m",
+    "progress_m", "repetitions", "body_collisions", "contact_onsets", "faults", "sim_time_s",
+    "wall_time_s", "log",
+)
 TT_COLUMNS = ("tt_early_m", "tt_final_m", "contact_rate_early_hz", "dwell_early_frac")
+COLUMNS = (*ROW_COLUMNS, *TT_COLUMNS)
 ALGS = {"m1": 0.20, "m3": 0.22, "cbv": 0.25}  # base rate of advance (m/s)
 TIERS = {"indoor": (350.0, 0.0), "outdoor": (20000.0, -0.01), "dark": (0.5, -0.02)}
 REPS = 6
@@ -37,7 +46,7 @@ def rows() -> list[dict]:
                 tt = rng.normal(0.08, 0.04)
                 success = bool(tt + rng.normal(0, 0.03) > 0.05)
                 time_s = 10.0 / roa + rng.normal(0, 2.0) - 40.0 * tt
-                row = {k: "" for k in (*ROW_COLUMNS, *TT_COLUMNS)}
+                row = {k: "" for k in COLUMNS}
                 row.update(
                     order=order, block=r // 2, key=f"figure8/{alg}/{tier}/{r:03d}",
                     course="figure8", algorithm=alg, lighting=tier, replicate=r, seed=r,
@@ -78,12 +87,12 @@ def rows() -> list[dict]:
 def main() -> None:
     data = rows()
     with (HERE / "report_rows.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[*ROW_COLUMNS, *TT_COLUMNS], lineterminator="\n")
+        w = csv.DictWriter(fh, fieldnames=list(COLUMNS), lineterminator="\n")
         w.writeheader()
         w.writerows(data)
     man = {"design": "fixture", "design_digest": "fedcba9876543210",
            "config_digest": "0123456789abcdef", "base_seed": 0, "trials": len(data),
-           "columns": [*ROW_COLUMNS, *TT_COLUMNS],
+           "columns": list(COLUMNS),
            "runs": [{"started": "2026-12-12T00:00:00+00:00", "tacplan_version": "0.1.0",
                      "git_revision": "0" * 40, "executor": "local", "workers": 1,
                      "resumed": False, "to_run": len(data), "logs": "none"}],
