@@ -30,8 +30,9 @@ corrected):
   defaults to 1.2 m, the confined-area lateral clearance class of ASTM E2801 (classes 2.4,
   1.2, 0.6 m); widths below ``tight_width_m`` = 0.6 m are marked *tight*.
 - **Shortest path** from the entry (the first odometry pose) to the egress (the course's
-  egress region, course frame → odometry frame by the start offset) or, when no egress is
-  known or none can be reached on the learned map, to the last position: A*
+  egress region, course frame → odometry frame by the start offset) when the run reached it
+  (:func:`egress_reached`), or — when no egress is known, it was not reached, or none of it
+  can be reached on the learned map — to the last position: A*
   (:mod:`tacplan.planners.astar`) on the cost field with OCCUPIED cells inflated by
   ``inflation_m`` (the body's half width), UNKNOWN cells first lethal (``pessimistic``: only
   touch-confirmed ground); if that finds no path, UNKNOWN cells traversable
@@ -776,6 +777,22 @@ def compare_with_course(cmap: ContactMap, course: Course, labels: np.ndarray,
 
 
 # ----------------------------------------------------------------------------- describe
+def egress_reached(inp: DescribeInput, cmap: ContactMap, egress: np.ndarray) -> bool:
+    """Whether the run reached the egress: the log's ``finish`` event of an explore run;
+    otherwise (a route run, a map) whether the last odometry position or some FREE cell of
+    the map lies inside the egress polygon (odometry frame)."""
+    if inp.egress_reached is not None:
+        return inp.egress_reached
+    if len(inp.odom) and point_in_polygon(inp.odom[-1:, 1:3], egress)[0]:
+        return True
+    g = cmap.geometry
+    iy, ix = np.nonzero(cmap.state() == FREE)
+    if not len(ix):
+        return False
+    cx, cy = g.cell_centre(ix, iy)
+    return bool(point_in_polygon(np.column_stack([cx, cy]), egress).any())
+
+
 def describe(inp: DescribeInput, course: Course | None = None,
              params: DescribeParams | None = None, notes: tuple[str, ...] = ()
              ) -> Description:
@@ -803,6 +820,10 @@ def describe(inp: DescribeInput, course: Course | None = None,
     egress = None
     if course is not None and course.egress is not None:
         egress = invert_points(tf, np.asarray(course.egress))
+        if not egress_reached(inp, cmap, egress):
+            notes.append("the egress was not reached: the shortest path goes to the last "
+                         "position")
+            egress = None
     if start is not None:
         path = shortest_path(cmap, start, egress, last, params.inflation_m)
     else:
