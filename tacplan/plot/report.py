@@ -61,7 +61,8 @@ def grouped_box_strip(d: pd.DataFrame, value: str, outer: str, inner: str, ylabe
     trial as a jittered point over its box (jitter from ``default_rng(seed)``)."""
     rng = np.random.default_rng(seed)
     outs, ins = _levels(d[outer], outer), _levels(d[inner], inner)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(outs) * max(1, len(ins)) / 2), 4.2))
+    fig, ax = plt.subplots(figsize=(min(14.0, max(6.0, 0.8 * len(outs) * max(1, len(ins)))),
+                                    4.2))
     width = 0.8 / max(1, len(ins))
     for j, lv in enumerate(ins):
         col = _colour(inner, lv, j)
@@ -89,7 +90,8 @@ def grouped_box_strip(d: pd.DataFrame, value: str, outer: str, inner: str, ylabe
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(title=inner.capitalize(), fontsize=8, ncols=min(len(ins), 4))
+    ax.legend(title=inner.capitalize(), fontsize=8, ncols=min(len(ins), 8),
+              loc="upper center", bbox_to_anchor=(0.5, -0.1))
     return png_bytes(fig)
 
 
@@ -153,7 +155,7 @@ def disagreement_figure(df: pd.DataFrame) -> bytes:
     d["command_disagreement"] = pd.to_numeric(d["command_disagreement"], errors="coerce")
     d = d[np.isfinite(d["command_disagreement"])]
     tiers, algs = _levels(d["lighting"], "lighting"), _levels(d["algorithm"], "algorithm")
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(tiers) * len(algs) / 2), 4.0))
+    fig, ax = plt.subplots(figsize=(min(14.0, max(6.0, 0.6 * len(tiers) * len(algs))), 4.0))
     width = 0.8 / max(1, len(algs))
     for j, a in enumerate(algs):
         xs, ms, errs = [], [], []
@@ -172,7 +174,8 @@ def disagreement_figure(df: pd.DataFrame) -> bytes:
     ax.set_ylabel("mean command disagreement (ℓ2)")
     ax.set_title("Figure 9. Mean command disagreement by lighting (95 % CI)")
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8, ncols=min(len(algs), 4))
+    ax.legend(fontsize=8, ncols=min(len(algs), 8), loc="upper center",
+              bbox_to_anchor=(0.5, -0.1))
     return png_bytes(fig)
 
 
