@@ -243,6 +243,20 @@ class LayeredConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MetricsConfig:
+    """Online metrics of a trial: tactile traversability (tacplan.experiments.metrics,
+    :class:`~tacplan.experiments.metrics.RouteTT`)."""
+
+    tt_rate_hz: float = _f(_positive, "recompute TT at most this often (and only when the "
+                           "map changed)")
+    tt_goal_m: float = _f(_positive, "TT's goal: the route point this far ahead of the start")
+    tt_goal_radius_m: float = _f(_non_negative, "… any confirmed cell within this of it")
+    tt_memory_weight_m: float = _f(_non_negative, "margin penalty at saturated memory risk")
+    tt_memory_half: float = _f(_positive, "memory at which the risk penalty is half")
+    tt_terrain_weight_m: float = _f(_non_negative, "margin penalty per unit of terrain τ̂")
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """The whole resolved configuration."""
 
@@ -258,6 +272,7 @@ class Config:
     cbv: CbvConfig
     mpc: MpcConfig
     layered: LayeredConfig
+    metrics: MetricsConfig
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (loadable by :func:`load_config`)."""

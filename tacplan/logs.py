@@ -38,6 +38,8 @@ topic               schema                  fields
                                             cpu_s (process_time), wall_s (perf_counter)
 /route              tacplan.RouteStatus     progress_m, repetitions, lateral_error_m,
                                             left_course
+/tt                 tacplan.TactileTraversability tt_m (latest T_s), tt_lower_m (running
+                                            bound); metres, null = unreachable (−inf)
 =================== ======================= ==============================================
 
 Beside them, :data:`OPERATOR_TOPICS`: the operator's view of :mod:`tacplan.live`
@@ -169,6 +171,9 @@ TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/route": ("tacplan.RouteStatus", _obj("tacplan.RouteStatus", {
         **_T, "progress_m": _NUM, "repetitions": _INT, "lateral_error_m": _NUM,
         "left_course": _BOOL})),
+    "/tt": ("tacplan.TactileTraversability", _obj("tacplan.TactileTraversability", {
+        **_T, "tt_m": {"type": ["number", "null"]},
+        "tt_lower_m": {"type": ["number", "null"]}})),
 }
 
 #: The operator's live-view topics (:mod:`tacplan.live`, Foxglove's well-known schemas),
@@ -685,6 +690,14 @@ class RunRecorder:
         self.recorder.record("/route", t_s, {
             "t_s": t_s, "progress_m": progress_m, "repetitions": int(repetitions),
             "lateral_error_m": lateral_error_m, "left_course": bool(left_course)})
+
+    def tt(self, t_s: float, tt_m: float, tt_lower_m: float) -> None:
+        """Record tactile traversability on ``/tt``: the latest ``T_s`` and the running bound
+        (m, :class:`tacplan.experiments.metrics.RouteTT`); ``-inf`` (unreachable) and any
+        non-finite value are written as JSON ``null`` (read back as NaN)."""
+        self.recorder.record("/tt", t_s, {
+            "t_s": t_s, "tt_m": float(tt_m) if math.isfinite(tt_m) else None,
+            "tt_lower_m": float(tt_lower_m) if math.isfinite(tt_lower_m) else None})
 
     def close(self) -> None:
         """Close the underlying recorder."""

@@ -89,6 +89,7 @@ def drive(rec: RunRecorder, ticks: int = 120, seed: int = 0) -> None:
         rec.rays(t, rays, rng.uniform(0, 10, n), int(rng.integers(n)) if i % 5 else None)
         rec.tick(t, int(rng.integers(10_000, 500_000)), 0.001 * i, 0.0012 * i)
         rec.route(t, 0.01 * i, i // 50, float(rng.normal()), False)
+        rec.tt(t, -math.inf if i < 5 else 0.02 * i - 1.0, -math.inf if i < 5 else 0.02 * i)
         if i % 10 == 0:
             rec.contacts([Contact(t, 1.0, 2.0, 0.3, -0.1, -0.32, 12.5, 0.2, 0.4)])
         rec.memory(t, GEOM, rng.uniform(0, 1, GEOM.shape),

@@ -532,12 +532,13 @@ def _cell_text(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
-        return "" if not math.isfinite(v) else repr(v)
+        return "" if math.isnan(v) else repr(v)  # ±inf as inf/-inf (a TT never reached)
     return str(v)
 
 
 def rows_csv_text(rows: Sequence[dict[str, Any]]) -> str:
-    """Rows as CSV (header :data:`ROW_COLUMNS`, NaN as an empty cell, booleans as
+    """Rows as CSV (header :data:`ROW_COLUMNS`, NaN as an empty cell, ±inf as ``inf`` /
+    ``-inf`` (e.g. ``tt_early_m`` of a trial that had not reached TT's goal), booleans as
     ``true``/``false``)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -80,6 +80,10 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("progress_m", "progress", "m"),
     ("repetitions", "repetitions", ""),
     ("body_collisions", "body collisions", ""),
+    ("tt_early_m", "TT bound at 25 %", "m"),
+    ("tt_final_m", "TT bound at the end", "m"),
+    ("contact_rate_early_hz", "contact rate, first 25 %", "1/s"),
+    ("dwell_early_frac", "dwell fraction, first 25 %", ""),
 )
 METRIC_KEYS = tuple(k for k, _, _ in METRICS)
 ROW_KEYS = ("arm", "policy", "seed", "end", "success", *METRIC_KEYS, "wall_time_s")
@@ -296,7 +300,8 @@ class TrialJob:
 
 
 def trial_row(res: TrialResult, arm: str = "") -> dict[str, Any]:
-    """One trial's row: the :data:`ROW_KEYS` (non-finite metrics as NaN)."""
+    """One trial's row: the :data:`ROW_KEYS` (missing metrics as NaN; a TT bound that never
+    reached its goal stays ``-inf``)."""
     m = res.metrics
 
     def num(x: float | int | None) -> float:
@@ -317,6 +322,9 @@ def trial_row(res: TrialResult, arm: str = "") -> dict[str, Any]:
         "cpu_share": num(m.cpu_share), "time_s": num(m.time_s),
         "distance_m": num(m.distance_m), "progress_m": num(m.progress_m),
         "repetitions": num(m.repetitions), "body_collisions": num(m.body_collisions),
+        "tt_early_m": num(m.tt_early_m), "tt_final_m": num(m.tt_final_m),
+        "contact_rate_early_hz": num(m.contact_rate_early_hz),
+        "dwell_early_frac": num(m.dwell_early_frac),
         "wall_time_s": float(res.wall_time_s),
     }
 

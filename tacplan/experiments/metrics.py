@@ -31,7 +31,16 @@ Definitions (defaults in brackets):
 - **tactile traversability TT** — the bottleneck margin of the best path on touch-confirmed
   free space (:func:`tactile_traversability`), kept online as a monotone lower bound
   (:class:`OnlineTT`), after Mazurick & Ferworn's follow-up (Robotics 2026, 15(3), 65);
-  its predictive validity by :func:`auc` and :func:`r_squared` against outcomes.
+  its predictive validity by :func:`auc` and :func:`r_squared` against outcomes. In a
+  trial, :class:`RouteTT` (start cell → a goal region on the route, the choice argued
+  there) recomputes it on the map at most ``[metrics] tt_rate_hz`` times a second and the
+  run logs ``/tt`` every tick.
+- **early window** — the first quarter of the trial, ``[t_0, t_0 + ¼(t_end − t_0)]``
+  (:func:`early_end_s`). ``tt_early_m`` — the TT bound ``T̲`` at its end
+  (:func:`tt_at`; ``-inf`` while the goal is unreached); ``tt_final_m`` — ``T̲`` at the
+  end of the trial; ``contact_rate_early_hz`` — debounced contact onsets per second in it
+  (:func:`contact_rate`); ``dwell_early_frac`` — the fraction of it with true speed below
+  ``TrialSpec.dwell_speed_mps`` [0.02 m/s] (:func:`dwell_fraction`).
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy import ndimage
 
 if TYPE_CHECKING:
     from tacplan.logs import LogData
@@ -434,11 +444,253 @@ class OnlineTT:
                start: tuple[int, int], goal: tuple[int, int], half_width_m: float = 0.0,
                connectivity: int = 8) -> float:
         """Recompute TT at ``t_s`` and return the running lower bound ``T̲_t``."""
-        t = tactile_traversability(free, clearance_m, penalty_m, start, goal, half_width_m,
-                                   connectivity).value
-        self.value = max(self.value, t)
-        self.history.append((t_s, t, self.value))
+        return self.add(t_s, tactile_traversability(free, clearance_m, penalty_m, start, goal,
+                                                    half_width_m, connectivity).value)
+
+    def add(self, t_s: float, tt_m: float) -> float:
+        """Take a TT value ``T_s`` computed elsewhere; return the running bound."""
+        self.value = max(self.value, tt_m)
+        self.history.append((t_s, tt_m, self.value))
         return self.value
+
+
+def clearance_field(free: Any, resolution_m: float) -> np.ndarray:
+    """Clearance ``c(x)`` (m) of every cell: the Euclidean distance between the centres of
+    ``x`` and of the nearest cell that is *not* free (cells outside the grid count as not
+    free), ``scipy.ndimage.distance_transform_edt`` × resolution; 0 on non-free cells.
+
+    Computed on the bounding box of the free cells grown by one cell (every cell outside it
+    is not free, so the nearest non-free cell of a free cell is never farther than that
+    ring): the values are exactly those of the whole grid."""
+    fm = np.asarray(free, dtype=bool)
+    out = np.zeros(fm.shape, dtype=np.float64)
+    rows, cols = np.flatnonzero(fm.any(axis=1)), np.flatnonzero(fm.any(axis=0))
+    if rows.size == 0:
+        return out
+    sl = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    d = ndimage.distance_transform_edt(np.pad(fm[sl], 1))[1:-1, 1:-1]
+    out[sl] = d * resolution_m
+    return out
+
+
+_STRUCT = {4: ndimage.generate_binary_structure(2, 1), 8: np.ones((3, 3), dtype=bool)}
+
+
+def widest_path_value(free: Any, phi: Any, start: tuple[int, int], goal: Any,
+                      connectivity: int = 8) -> float:
+    """The value of :func:`tactile_traversability` (same paths, same ``-inf``), to a goal
+    cell ``(iy, ix)`` or a goal *set* (a bool mask: the best of its free cells), without a
+    Python loop over cells.
+
+    A path of bottleneck ``≥ θ`` exists iff start and goal share a connected component of
+    ``F ∩ {φ ≥ θ}``, so ``T`` is the largest margin value ``θ`` of the start's component for
+    which they do; found by bisection over the sorted distinct ``φ`` of that component,
+    ``≤ min(φ(start), max φ(goal))``, one ``scipy.ndimage.label`` per step (≈ log₂ of the
+    component's cell count) on the component's bounding box. ``φ`` is the margin field
+    itself (half width and penalty already subtracted, :func:`margin_field`)."""
+    fm = np.asarray(free, dtype=bool)
+    ph = np.broadcast_to(np.asarray(phi, dtype=np.float64), fm.shape)
+    if isinstance(goal, tuple):
+        gm = np.zeros(fm.shape, dtype=bool)
+        gm[goal] = True
+    else:
+        gm = np.asarray(goal, dtype=bool)
+    if gm.shape != fm.shape or fm.ndim != 2:
+        raise ValueError(f"widest_path_value: free {fm.shape}, margin {ph.shape} and goal "
+                         f"{gm.shape} must be the same 2-D shape")
+    if connectivity not in _STRUCT:
+        raise ValueError(f"connectivity = {connectivity}: expected 4 or 8")
+    if not (0 <= start[0] < fm.shape[0] and 0 <= start[1] < fm.shape[1]):
+        raise ValueError(f"start cell {start} outside the {fm.shape[0]} x {fm.shape[1]} grid")
+    if not fm[start]:
+        return -math.inf
+    st = _STRUCT[connectivity]
+    lab, _ = ndimage.label(fm, st)
+    comp = lab == lab[start]
+    g = gm & comp
+    if not g.any():
+        return -math.inf
+    sl = ndimage.find_objects(comp.astype(np.int8))[0]
+    comp, ph, g = comp[sl], ph[sl], g[sl]
+    s = (start[0] - sl[0].start, start[1] - sl[1].start)
+    top = min(ph[s], ph[g].max())
+    vals = np.unique(ph[comp])
+    vals = vals[vals <= top]
+    lo, hi = 0, len(vals) - 1  # vals[lo] is feasible (the whole component), above hi not
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lab2, _ = ndimage.label(comp & (ph >= vals[mid]), st)
+        if np.any(lab2[g] == lab2[s]):
+            lo = mid
+        else:
+            hi = mid - 1
+    return float(vals[lo])
+
+
+def _cell_centres(geometry: Any, sl: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
+    iy = np.arange(sl[0].start, sl[0].stop)
+    ix = np.arange(sl[1].start, sl[1].stop)
+    res = geometry.resolution_m
+    return (geometry.origin_x_m + (ix[None, :] + 0.5) * res,
+            geometry.origin_y_m + (iy[:, None] + 0.5) * res)
+
+
+def tt_penalty(memory_near: Any, tau: Any, memory_weight_m: float, memory_half: float,
+               terrain_weight_m: float) -> np.ndarray:
+    """The margin penalty (m): ``p = w_m·M′/(M′ + M_½) + w_τ·τ̂`` with ``M′`` the memory
+    near the cell and ``τ̂ ∈ [0, 1]`` its terrain proxy (``[metrics] tt_memory_weight_m``,
+    ``tt_memory_half``, ``tt_terrain_weight_m``); ``0 ≤ p ≤ w_m + w_τ``."""
+    m = np.maximum(np.asarray(memory_near, dtype=np.float64), 0.0)
+    return memory_weight_m * m / (m + memory_half) + terrain_weight_m * np.asarray(
+        tau, dtype=np.float64)
+
+
+def route_tt_fields(world: Any, pose: Any, rays: Any | None, params: Any,
+                    window: tuple[slice, slice] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The touch-confirmed free mask F and the margin field φ of ``world`` (a
+    :class:`~tacplan.maps.world.WorldModel`) on ``window`` (row, column slices; None: the
+    whole grid), with the robot at ``pose`` (odometry frame) and its latest ray evaluation
+    ``rays`` (:class:`~tacplan.maps.world.RayEval`, for τ̂; None: no terrain penalty).
+    A window must hold every free cell (then the values equal the whole grid's there).
+
+    - ``F``: cells whose occupancy is FREE (``p < p_free``): swept by the tentacle or under
+      the body; unknown and occupied cells are blocked (the pessimistic free space).
+    - ``c``: :func:`clearance_field` of F on the whole grid (m).
+    - ``M′(x)``: the largest memory ``M_t`` over the square of half-side ``⌊w/(2h)⌉`` cells
+      around ``x`` (``w`` the body width, ``h`` the resolution): the memory risk of placing
+      the body's centre there.
+    - ``τ̂(x)``: the terrain proxy of the candidate ray whose angular bin holds the bearing
+      from the robot to ``x``, for cells within the ray horizon; 0 elsewhere or without rays.
+    - ``φ = c − w/2 − p`` (:func:`margin_field`, :func:`tt_penalty`); ``φ`` is only
+      meaningful on F.
+    """
+    geom = world.geometry
+    occ = world.occupancy
+    full = np.asarray(occ.logodds) < occ.l_free
+    ny, nx = full.shape
+    sl = window if window is not None else (slice(0, ny), slice(0, nx))
+    free = full[sl]
+    if window is not None and np.count_nonzero(free) != np.count_nonzero(full):
+        raise ValueError("route_tt_fields: the window must hold every free cell")
+    clearance = clearance_field(free, geom.resolution_m)  # off-window cells: not free
+    half_w = 0.5 * world.config.robot.width_m
+    k = max(0, round(half_w / geom.resolution_m))
+    r0, r1 = max(sl[0].start - k, 0), min(sl[0].stop + k, ny)
+    c0, c1 = max(sl[1].start - k, 0), min(sl[1].stop + k, nx)
+    mem = np.asarray(world.memory.values())[r0:r1, c0:c1]
+    near = ndimage.maximum_filter(mem, size=2 * k + 1, mode="constant", cval=0.0)
+    near = near[sl[0].start - r0:sl[0].stop - r0, sl[1].start - c0:sl[1].stop - c0]
+    tau = np.zeros(free.shape)
+    if rays is not None and params.tt_terrain_weight_m > 0 and len(rays.headings_rad) >= 2:
+        hd = np.asarray(rays.headings_rad, dtype=np.float64)
+        n = len(hd)
+        step = (hd[1] - hd[0]) % (2 * math.pi)
+        cx, cy = _cell_centres(geom, sl)
+        dx, dy = cx - pose.x_m, cy - pose.y_m
+        near_robot = np.hypot(dx, dy) <= world.rays.horizon_m
+        rel = (np.arctan2(dy, dx) - hd[0]) % (2 * math.pi)
+        if abs(n * step - 2 * math.pi) < 1e-9:  # the rays tile the circle
+            j = np.rint(rel / step).astype(np.int64) % n
+            ok = near_robot
+        else:
+            rel = np.where(rel > math.pi + 0.5 * (n - 1) * step, rel - 2 * math.pi, rel)
+            j = np.rint(rel / step).astype(np.int64)
+            ok = near_robot & (j >= 0) & (j < n)
+        tau[ok] = np.asarray(rays.terrain.tau, dtype=np.float64)[j[ok]]
+    pen = tt_penalty(near, tau, params.tt_memory_weight_m, params.tt_memory_half,
+                     params.tt_terrain_weight_m)
+    return free, margin_field(clearance, half_w, pen)
+
+
+@dataclass(slots=True, eq=False)
+class RouteTT:
+    """Tactile traversability of a route task, computed online in every trial.
+
+    **Start and goal.** ``start`` is the cell of the robot's (odometry) position at the
+    start of the trial; the goal is the *set* of cells within ``[metrics] tt_goal_radius_m``
+    of the route point ``[metrics] tt_goal_m`` ahead of the start along the centre line
+    (clamped to an open route's end; keep it shorter than a closed route's lap), and a path
+    reaches it at its best confirmed cell. ``T_s`` = :func:`widest_path_value` from start to
+    goal on the map at ``s`` (:func:`route_tt_fields`); the recorded bound is the running
+    maximum ``T̲_t = max_{s ≤ t} T_s`` (:class:`OnlineTT`).
+
+    Why fixed ends: with fixed ends every ``T_s`` bounds one quantity from below — the TT
+    between the same ends on the true free space (touch only confirms truly free cells, a
+    clearance with unknown as blocked never exceeds the true one, the penalty is ≥ 0, and a
+    confirmed path is a true path) — so the running maximum is a valid bound, monotone by
+    construction, and ``tt_final_m`` is the tightest one a trial found. A moving end (the
+    robot's cell, the farthest confirmed cell) bounds a different quantity at every ``s``:
+    every path starts at the start cell, so ``T_s ≤ φ_s(start)``, and the running maximum
+    of such values is set in the first seconds by the open space around the start and then
+    stops moving — useless as a predictor. The goal sits on the route near the start so the
+    bound is finite early: a trial that advances at a usual pace has confirmed a connected
+    corridor to it well within its first quarter, and how wide that corridor is measures
+    both the space and how well the robot has probed it; a trial that has not (blocked,
+    stuck, or slow) has ``T̲ = −inf`` at 25 %, the lowest score.
+
+    **Cost.** :meth:`update` recomputes only when the world's :attr:`version` changed since
+    the last computation and at most ``[metrics] tt_rate_hz`` times per second of sim time
+    (deterministic: no wall clock), on the bounding box of the free cells; between
+    recomputations the last values stand.
+    """
+
+    geometry: Any
+    start: tuple[int, int]
+    goal: np.ndarray  # bool mask of the goal cells, the grid's shape
+    params: Any       # MetricsConfig
+    online: OnlineTT = field(default_factory=OnlineTT)
+    current: float = -math.inf
+    recomputes: int = 0
+    _version: int = -1
+    _next_t_s: float = -math.inf
+
+    @classmethod
+    def for_route(cls, config: Any, geometry: Any, start_xy: tuple[float, float],
+                  goal_xy: tuple[float, float]) -> RouteTT:
+        """The tracker for a trial starting at ``start_xy`` with the goal point ``goal_xy``
+        (world = odometry frame at the start, m). Raises ValueError when the start is off
+        the grid."""
+        cell = geometry.cell_of(*start_xy)
+        if cell is None:
+            raise ValueError(f"RouteTT: start {start_xy} is off the grid")
+        full = (slice(0, geometry.ny), slice(0, geometry.nx))
+        cx, cy = _cell_centres(geometry, full)
+        r = config.metrics.tt_goal_radius_m
+        goal = np.hypot(cx - goal_xy[0], cy - goal_xy[1]) <= max(
+            r, 0.5 * geometry.resolution_m)
+        return cls(geometry, divmod(int(cell), geometry.nx), goal, config.metrics)
+
+    @property
+    def value(self) -> float:
+        """The running lower bound ``T̲_t`` (m; ``-inf`` before the goal is reached)."""
+        return self.online.value
+
+    def due(self, t_s: float, version: int) -> bool:
+        """Whether :meth:`update` at ``t_s`` with the world at ``version`` recomputes."""
+        return version != self._version and t_s >= self._next_t_s
+
+    def compute(self, world: Any, pose: Any, rays: Any | None = None) -> float:
+        """``T_s`` on the world's current map (no throttling, no state change)."""
+        occ = world.occupancy
+        fm = np.asarray(occ.logodds) < occ.l_free
+        rows, cols = np.flatnonzero(fm.any(axis=1)), np.flatnonzero(fm.any(axis=0))
+        if rows.size == 0 or not fm[self.start]:
+            return -math.inf
+        sl = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        free, phi = route_tt_fields(world, pose, rays, self.params, sl)
+        s = (self.start[0] - rows[0], self.start[1] - cols[0])
+        return widest_path_value(free, phi, s, self.goal[sl])
+
+    def update(self, t_s: float, world: Any, pose: Any, rays: Any | None = None) -> float:
+        """Recompute ``T_s`` when :meth:`due`; return the running bound ``T̲_t``."""
+        if not self.due(t_s, world.version):
+            return self.online.value
+        self._version = world.version
+        self._next_t_s = t_s + 1.0 / self.params.tt_rate_hz
+        self.current = self.compute(world, pose, rays)
+        self.recomputes += 1
+        return self.online.add(t_s, self.current)
 
 
 def auc(scores: Any, outcomes: Any) -> float:
@@ -472,6 +724,62 @@ def r_squared(x: Any, y: Any) -> float:
     return float(1.0 - np.sum(res**2) / np.sum((b - b.mean()) ** 2))
 
 
+# ----------------------------------------------------------------------------- early window
+
+#: The early window of a trial: its first quarter (``tt_early_m`` and the baselines).
+EARLY_FRACTION = 0.25
+
+
+def early_end_s(t0_s: float, t_end_s: float, fraction: float = EARLY_FRACTION) -> float:
+    """End of the early window: ``t_e = t_0 + f·(t_end − t_0)`` (s) [f = 0.25]."""
+    return t0_s + fraction * (t_end_s - t0_s)
+
+
+def tt_at(t_s: Any, tt_lower_m: Any, t_query_s: float) -> float:
+    """The recorded TT bound at ``t_query_s``: the last ``/tt`` ``tt_lower_m`` with
+    ``t ≤ t_query``; ``-inf`` before the first sample and where the value is null/NaN
+    (unreachable). Times must be sorted."""
+    t = _f64(t_s)
+    v = _f64(tt_lower_m)
+    if len(t) != len(v):
+        raise ValueError(f"tt_at: {len(t)} times but {len(v)} values")
+    i = int(np.searchsorted(t, t_query_s, side="right")) - 1
+    if i < 0 or not np.isfinite(v[i]):
+        return -math.inf
+    return float(v[i])
+
+
+def contact_rate(contact_t_s: Any, t0_s: float, t1_s: float, min_gap_s: float = 0.25) -> float:
+    """Debounced contact onsets per second over ``[t_0, t_1]`` (Hz):
+    ``#{onsets o : t_0 ≤ o ≤ t_1} / (t_1 − t_0)``, onsets from :func:`debounce_onsets` of
+    the whole trial (so the window counts the same onsets as ``contact_onsets``). Raises
+    ValueError unless ``t_1 > t_0``."""
+    if not t1_s > t0_s:
+        raise ValueError(f"contact_rate: window [{t0_s}, {t1_s}] s is empty")
+    o = debounce_onsets(contact_t_s, min_gap_s)
+    return int(np.count_nonzero((o >= t0_s) & (o <= t1_s))) / (t1_s - t0_s)
+
+
+def dwell_fraction(t_s: Any, xy: Any, t0_s: float, t1_s: float, speed_mps: float) -> float:
+    """Fraction of ``[t_0, t_1]`` spent nearly stationary: with the speed of each pose
+    interval ``v_k = ‖p_{k+1} − p_k‖ / (t_{k+1} − t_k)``,
+    ``Σ_k |[t_k, t_{k+1}] ∩ [t_0, t_1]|·1{v_k < v_dwell} / (t_1 − t_0)``; time before the
+    first or after the last pose is not counted as dwell. Raises ValueError unless
+    ``t_1 > t_0``."""
+    if not t1_s > t0_s:
+        raise ValueError(f"dwell_fraction: window [{t0_s}, {t1_s}] s is empty")
+    t = _f64(t_s)
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(t) < 2:
+        return 0.0
+    dt = np.diff(t)
+    ok = dt > 0
+    v = np.full(len(dt), np.inf)
+    v[ok] = np.hypot(*np.diff(p, axis=0)[ok].T) / dt[ok]
+    overlap = np.clip(np.minimum(t[1:], t1_s) - np.maximum(t[:-1], t0_s), 0.0, None)
+    return float(np.sum(overlap[v < speed_mps]) / (t1_s - t0_s))
+
+
 # ----------------------------------------------------------------------------- from a log
 
 
@@ -487,6 +795,7 @@ class TrialSpec:
     contact_gap_s: float = 0.25
     reversals: ReversalParams = ReversalParams()
     fatal_faults: tuple[str, ...] = FATAL_FAULTS
+    dwell_speed_mps: float = 0.02  # below this true speed the robot dwells (dwell_early_frac)
 
 
 @dataclass(frozen=True, slots=True)
@@ -508,6 +817,11 @@ class TrialMetrics:
     command_disagreement: float | None
     body_collisions: int
     faults: dict[str, int]
+    # TT and its early-trial baselines (None when the log has no /tt, or no poses)
+    tt_early_m: float | None = None
+    tt_final_m: float | None = None
+    contact_rate_early_hz: float | None = None
+    dwell_early_frac: float | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (non-finite numbers become None) with the ``tacplan run --json``
@@ -527,6 +841,9 @@ class TrialMetrics:
             "heading_reversals": self.heading_reversals,
             "command_disagreement": num(self.command_disagreement),
             "body_collisions": self.body_collisions, "faults": dict(self.faults),
+            "tt_early_m": num(self.tt_early_m), "tt_final_m": num(self.tt_final_m),
+            "contact_rate_early_hz": num(self.contact_rate_early_hz),
+            "dwell_early_frac": num(self.dwell_early_frac),
         }
 
 
@@ -537,9 +854,11 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
     ``repetition`` and ``finish`` (completion time), ``/faults``, ``/route`` (last
     ``progress_m``), ``/true_pose`` (distance; ``/odom`` when absent), ``/contacts``,
     ``/command`` (ω for heading reversals; v, ω for disagreement), ``/reference_command``
-    (matched to ``/command`` by log time), ``/odom`` ``body_contact``.
-    Elapsed time = (completion time, or the last tick) − first tick. Raises ValueError when
-    the log has no ticks or commands to time the run by.
+    (matched to ``/command`` by log time), ``/odom`` ``body_contact``, ``/tt``
+    (``tt_lower_m``: ``tt_early_m`` at the early end ``t_e``, ``tt_final_m`` at the end).
+    Elapsed time = (completion time, or the last tick) − first tick; the early window is
+    ``[t_0, t_e]``, :func:`early_end_s`. Raises ValueError when the log has no ticks or
+    commands to time the run by.
     """
     tick_t = log.column("/tick", "t_s")
     cmd_t = log.column("/command", "t_s")
@@ -582,6 +901,16 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
     faults: dict[str, int] = {}
     for k in f_k:
         faults[k] = faults.get(k, 0) + 1
+    t_early = early_end_s(t0, t_end)
+    tt_early = tt_final = rate_early = dwell_early = None
+    if log.count("/tt"):
+        tt_t, tt_lo = log.column("/tt", "t_s"), log.column("/tt", "tt_lower_m")
+        tt_early, tt_final = tt_at(tt_t, tt_lo, t_early), tt_at(tt_t, tt_lo, t_end)
+    if t_early > t0:
+        rate_early = contact_rate(contact_t, t0, t_early, spec.contact_gap_s)
+        if len(poses) >= 2:
+            dwell_early = dwell_fraction(poses[:, 0], poses[:, 1:3], t0, t_early,
+                                         spec.dwell_speed_mps)
     return TrialMetrics(
         success=ok, repetitions=n_rep, time_s=elapsed, distance_m=dist, progress_m=progress,
         rate_of_advance_mps=rate_of_advance(progress, elapsed) if elapsed > 0 else 0.0,
@@ -591,4 +920,5 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
         contacts_per_m=contacts_per_metre(contact_t, dist, spec.contact_gap_s),
         contact_onsets=onsets, heading_reversals=rev, command_disagreement=disagreement,
         body_collisions=body_collisions(log.column("/odom", "body_contact", dtype=bool)),
-        faults=faults)
+        faults=faults, tt_early_m=tt_early, tt_final_m=tt_final,
+        contact_rate_early_hz=rate_early, dwell_early_frac=dwell_early)

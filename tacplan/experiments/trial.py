@@ -26,7 +26,7 @@ import numpy as np
 
 from tacplan.config import Config
 from tacplan.errors import InputError
-from tacplan.experiments.metrics import TrialMetrics, TrialSpec, metrics_from_log
+from tacplan.experiments.metrics import RouteTT, TrialMetrics, TrialSpec, metrics_from_log
 from tacplan.live import LiveOptions
 from tacplan.local.protocol import CameraDetections
 from tacplan.logs import (
@@ -200,6 +200,8 @@ def run_trial(spec: TrialSpecIn, config: Config,
     stack = Stack.build(config, world, alg, route.centre_line, route.closed,
                         (start.odom.x_m, start.odom.y_m))
     tracker = RouteTracker(course, start.true_pose.x_m, start.true_pose.y_m)
+    tt = RouteTT.for_route(config, world.geometry, (start.odom.x_m, start.odom.y_m),
+                           tracker.point_ahead(config.metrics.tt_goal_m))
     reference = PurePursuit(course, start.true_pose, v_mps=config.robot.v_max_mps * 0.85,
                             omega_max_radps=config.robot.omega_max_radps)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
@@ -241,6 +243,8 @@ def run_trial(spec: TrialSpecIn, config: Config,
             rec.reference_command(t, ref.v_mps, ref.omega_radps)
             rec.route(t, status.progress_m, status.repetitions, status.lateral_error_m,
                       status.left_course)
+            bound = tt.update(t, world, state.odom, res.rays)  # TT (metrics.RouteTT)
+            rec.tt(t, tt.current, bound)
             true_xy.append((t, tp.x_m, tp.y_m))
             odom_xy.append((t, state.odom.x_m, state.odom.y_m))
             if status.repetitions > reps_seen:

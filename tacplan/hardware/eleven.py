@@ -189,6 +189,7 @@ class Eleven:
         self.status: cc.Status | None = None
         self.telemetry: cc.Telemetry | None = None
         self.vesc_values: vesc.VescValues | None = None
+        self.vesc_firmware: vesc.VescFirmware | None = None
         self.joint_rejected = 0
         self._fault_latched = False
         self._esp_tripped = False
@@ -312,6 +313,11 @@ class Eleven:
             self.estop(msg.reason)
 
     def _on_vesc(self, payload: bytes) -> None:
+        if payload[:1] == bytes((vesc.CommPacketId.FW_VERSION,)):
+            fw = vesc.decode_fw_version(payload)
+            if isinstance(fw, vesc.VescFirmware):
+                self.vesc_firmware = fw
+            return
         res = self.vesc_decoder.decode(payload)
         if isinstance(res, vesc.VescRejection):
             log.debug("VESC reply rejected: %s", res.detail)
@@ -376,6 +382,17 @@ class Eleven:
         """Stop now and for good: zero body command, ESTOP frame, MOTOR_ESTOP (latched)."""
         first = not self.estopped
         self.estopped = True
+    def query_vesc_firmware(self, timeout_s: float = 0.5) -> vesc.VescFirmware | None:
+        """Ask the VESC for COMM_FW_VERSION (it does not feed the app timeout); the decoded
+        reply, or None when none came within ``timeout_s``."""
+        if self._closed:
+            return None
+        self._vesc.send(vesc.encode_fw_version_request())
+        deadline = self._now() + timeout_s
+        while self.vesc_firmware is None and self._now() < deadline:
+            self._pump(0.005)
+        return self.vesc_firmware
+
         if first:
             self._event("fault", "estop", reason.name)
         if self._closed:

@@ -476,6 +476,35 @@ class BleTransport:
 
         fut.add_done_callback(done)
 
+    def _client_for(self, what: str):  # -> a bleak client
+        self._check()
+        client = self._client
+        if client is None:
+            raise TransportError(f"BLE device {self.address}: not connected ({what})")
+        return client
+
+    def _await(self, coro: object, what: str, timeout_s: float) -> object:
+        fut = asyncio.run_coroutine_threadsafe(coro, self._loop)  # type: ignore[arg-type]
+        try:
+            return fut.result(timeout_s)
+        except Exception as exc:  # bleak raises many kinds; a timeout too
+            fut.cancel()
+            raise TransportError(f"BLE device {self.address}: {what} failed: {exc!r}") from exc
+
+    def read_char(self, uuid: str, timeout_s: float = 5.0) -> bytes:
+        """Read a characteristic's value (a GATT read, long reads included); raises
+        :class:`TransportError` when not connected, on failure or after ``timeout_s``."""
+        what = f"reading {uuid}"
+        client = self._client_for(what)
+        return bytes(self._await(client.read_gatt_char(uuid), what, timeout_s))  # type: ignore
+
+    def write_char(self, uuid: str, data: bytes, timeout_s: float = 5.0) -> None:
+        """Write a characteristic with response (acknowledged, long writes included);
+        raises :class:`TransportError` when not connected, on failure or after ``timeout_s``."""
+        what = f"writing {uuid}"
+        client = self._client_for(what)
+        self._await(client.write_gatt_char(uuid, bytes(data), response=True), what, timeout_s)
+
     def recv(self, timeout_s: float) -> bytes:
         """The oldest notification, waiting at most ``timeout_s``; ``b""`` on timeout."""
         self._check()

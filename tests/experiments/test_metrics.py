@@ -15,10 +15,13 @@ from tacplan.experiments.metrics import (
     auc,
     body_collisions,
     command_disagreement,
+    contact_rate,
     contacts_per_metre,
     cpu_share,
     debounce_onsets,
     distance_travelled,
+    dwell_fraction,
+    early_end_s,
     heading_reversals,
     latency_stats,
     margin_field,
@@ -30,6 +33,7 @@ from tacplan.experiments.metrics import (
     stuck_onsets,
     success,
     tactile_traversability,
+    tt_at,
     yaw_rate,
 )
 from tacplan.logs import McapRecorder, MemoryRecorder, RunMeta, RunRecorder, read_log
@@ -377,3 +381,72 @@ def test_metrics_from_log_fault():
     assert not m.success and m.repetitions == 0 and m.faults == {"stuck": 1}
     with pytest.raises(ValueError, match="no /tick"):
         metrics_from_log(MemoryRecorder().data(), SPEC)
+
+
+# -- TT in the log and the early-window baselines --------------------------------------------
+
+
+def test_early_window_helpers_by_hand():
+    assert early_end_s(2.0, 10.0) == 4.0 and early_end_s(0.0, 8.0, 0.5) == 4.0
+    t, v = [0.0, 1.0, 2.0], [math.nan, 0.1, 0.2]
+    assert tt_at(t, v, -1.0) == -math.inf  # before the first sample
+    assert tt_at(t, v, 0.5) == -math.inf  # null: unreachable
+    assert tt_at(t, v, 1.0) == 0.1 and tt_at(t, v, 1.5) == 0.1 and tt_at(t, v, 5.0) == 0.2
+    with pytest.raises(ValueError, match="values"):
+        tt_at(t, v[:2], 1.0)
+    # onsets 0.1 (0.15 and 0.2 are its chatter), 1.0 and 3.0
+    c = [0.1, 0.15, 0.2, 1.0, 3.0]
+    assert contact_rate(c, 0.0, 2.0) == pytest.approx(1.0)
+    assert contact_rate(c, 0.15, 2.0) == pytest.approx(1 / 1.85)  # chatter is no onset
+    assert contact_rate([], 0.0, 2.0) == 0.0
+    with pytest.raises(ValueError, match="empty"):
+        contact_rate(c, 1.0, 1.0)
+    # speeds per interval 0, 0.5, 0, 0.5 m/s
+    tp = [0.0, 1.0, 2.0, 3.0, 4.0]
+    xy = [[0, 0], [0, 0], [0.5, 0], [0.5, 0], [1.0, 0]]
+    assert dwell_fraction(tp, xy, 0.5, 3.5, 0.02) == pytest.approx(1.5 / 3)
+    assert dwell_fraction(tp, xy, 0.0, 4.0, 1.0) == pytest.approx(1.0)  # all below 1 m/s
+    assert dwell_fraction(tp, xy, 3.0, 6.0, 0.02) == 0.0  # after the last pose: not dwell
+    assert dwell_fraction(tp[:1], xy[:1], 0.0, 1.0, 0.02) == 0.0
+    with pytest.raises(ValueError, match="empty"):
+        dwell_fraction(tp, xy, 2.0, 1.0, 0.02)
+
+
+def test_metrics_from_log_reads_tt_and_the_early_window(tmp_path):
+    def run(rec: RunRecorder) -> None:
+        for k in range(100):  # TT: unreachable before 2 s, then 0.05, then 0.08 from 3 s
+            t = 0.1 * k
+            lo = -math.inf if t < 2.0 - 1e-9 else (0.05 if t < 3.0 - 1e-9 else 0.08)
+            rec.tt(t, lo - 0.01 if math.isfinite(lo) else lo, lo)
+        _trial(rec)
+
+    mem = MemoryRecorder()
+    run(RunRecorder(mem))
+    m = metrics_from_log(mem.data(), SPEC)
+    # finish at 9.5 s: the early window is [0, 2.375] s
+    assert m.tt_early_m == 0.05 and m.tt_final_m == 0.08
+    assert m.contact_rate_early_hz == pytest.approx(1 / 2.375)  # the onset at 1.0 s
+    assert m.dwell_early_frac == 0.0  # 0.3 m/s throughout
+    j = m.to_json_dict()
+    assert (j["tt_early_m"], j["tt_final_m"]) == (0.05, 0.08)
+    f = tmp_path / "tt.mcap"
+    run(RunRecorder(McapRecorder(f, RunMeta(seed=1))))
+    assert metrics_from_log(read_log(f), SPEC) == m  # null survives the file as -inf
+    # no /tt (a log from before TT, a real robot): None, and JSON null
+    mem2 = MemoryRecorder()
+    _trial(RunRecorder(mem2))
+    m2 = metrics_from_log(mem2.data(), SPEC)
+    assert m2.tt_early_m is None and m2.tt_final_m is None
+    assert m2.to_json_dict()["tt_early_m"] is None and m2.dwell_early_frac == 0.0
+
+
+def test_tt_early_is_minus_inf_while_the_goal_is_unreached():
+    mem = MemoryRecorder()
+    rec = RunRecorder(mem)
+    for k in range(100):
+        rec.tt(0.1 * k, -math.inf, -math.inf if k < 60 else 0.02)
+    _trial(rec)
+    m = metrics_from_log(mem.data(), SPEC)
+    assert m.tt_early_m == -math.inf and m.tt_final_m == 0.02
+    assert m.to_json_dict()["tt_early_m"] is None
+    assert mem.data().messages["/tt"][0] == {"t_s": 0.0, "tt_m": None, "tt_lower_m": None}

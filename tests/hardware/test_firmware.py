@@ -13,8 +13,10 @@ the Python side. None of this runs on a board: see firmware/README.md.
 
 from __future__ import annotations
 
+import argparse
 import collections
 import inspect
+import json
 import math
 import re
 import shutil
@@ -27,10 +29,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tacplan.cli import eleven_cmd
+from tacplan.config import DEFAULT
+from tacplan.errors import TransportError
 from tacplan.hardware import control_codec as cc
 from tacplan.hardware import eleven, vesc
 from tacplan.hardware import tactile_codec as tc
+from tacplan.hardware.tactile_codec import TactileCalibration
+from tacplan.hardware.transports import BleTransport, UdpTransport
+from tacplan.hardware.wiring import LinkSpec, wiring_from_dict
 from tacplan.sim import endpoint as sil
+from tacplan.sim.course import load_course
+from tacplan.sim.robot import SimParams, SimRobot
 from tests.hardware.test_c_header import C_FLAGS, HEADER_DIR, HERE, Driver
 
 STUB = HERE / "arduino_stub"
@@ -398,3 +408,145 @@ def test_esp32_sketch_agrees_with_python():
     assert f'address = "127.0.0.1:{d["CONTROL_PORT"]}"' in example
     assert int(d["FIRMWARE_VERSION"], 0) >> 8 >= 1
     assert not math.isnan(float(d["BATTERY_DIVIDER"].rstrip("f")))
+
+
+# ---- calibration writes and firmware versions over the SIL endpoint -------------------------
+
+
+@pytest.fixture
+def endpoint():
+    robot = SimRobot(load_course("figure8"), SimParams(), np.random.default_rng(5), DEFAULT)
+    with sil.SilEndpoint(robot) as ep:
+        yield ep
+
+
+def _wiring_file(tmp_path, ep: sil.SilEndpoint, calibration: str = "") -> str:
+    c, t = ep.control_address, ep.tactile_address
+    path = tmp_path / "wiring.toml"
+    path.write_text(f'[tactile]\naddress = "{t[0]}:{t[1]}"\ntimeout_periods = 30.0\n'
+                    f"{calibration}"
+                    f'[esp32]\naddress = "{c[0]}:{c[1]}"\nstatus_timeout_s = 0.5\n'
+                    f'[vesc]\nport = "{ep.vesc_port}"\ntelemetry_timeout_s = 0.5\n')
+    return str(path)
+
+
+def _cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="tacplan")
+    eleven_cmd.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_calibrate_compares_then_writes_over_sil(endpoint, tmp_path, capsys):
+    ep = endpoint
+    same = _wiring_file(tmp_path, ep)
+    assert _cli(["eleven", "calibrate", same, "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["matches"] and rep["differences"] == [] and not rep["written"]
+    assert rep["nano"] == {"firmware": "1.0", "format_version": 1, "calibration_version": 1}
+
+    custom = TactileCalibration(k_n_per_s=31000.0, bend_offset_counts=12.5)
+    other = _wiring_file(tmp_path, ep, "[tactile.calibration]\nk_n_per_s = 31000.0\n"
+                                       "bend_offset_counts = 12.5\n")
+    assert _cli(["eleven", "calibrate", other, "--json"]) == 1
+    rep = json.loads(capsys.readouterr().out)
+    assert [d["field"] for d in rep["differences"]] == ["k_n_per_s", "bend_offset_counts"]
+    assert rep["differences"][0] == {"field": "k_n_per_s", "device": 29400.0, "wiring": 31000.0}
+    assert ep.nano_calibration == tc.encode_calibration(TactileCalibration())  # not written
+
+    assert _cli(["eleven", "calibrate", other, "--write"]) == 0
+    out = capsys.readouterr().out
+    assert "differs  k_n_per_s: device 29400, wiring 31000" in out
+    assert "written; read back matches" in out
+    assert ep.nano_calibration == tc.encode_calibration(custom)
+    assert ep.cal == TactileCalibration()  # the sim's raw counts are unchanged
+    assert _cli(["eleven", "calibrate", other, "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["matches"] and rep["device"]["k_n_per_s"] == 31000.0
+
+
+def test_a_refused_write_reads_back_the_old_constants(endpoint):
+    ep = endpoint
+    t = ep.tactile_address
+    spec = LinkSpec("udp", f"{t[0]}:{t[1]}")
+    good = tc.encode_calibration(TactileCalibration(r_fixed_ohm=4700.0))
+    bad = bytearray(good)
+    struct.pack_into("<f", bad, 5, math.nan)
+    with eleven_cmd.NanoLink(spec, "<test>") as nano:
+        assert nano.write_calibration(good) == good
+        assert nano.write_calibration(bytes(bad)) == good  # refused: the old one stays
+        assert nano.write_calibration(good[:-1]) == good
+        assert nano.read_calibration() == good
+    assert ep.nano_calibration == good
+
+
+def test_calibrate_needs_a_link_that_can_carry_requests(endpoint, tmp_path):
+    path = tmp_path / "serial.toml"
+    path.write_text('[tactile]\ntransport = "serial"\nport = "/dev/null"\n'
+                    '[esp32]\naddress = "127.0.0.1:9"\n[vesc]\nport = "/dev/null"\n')
+    with pytest.raises(TransportError, match="udp or ble"):
+        _cli(["eleven", "calibrate", str(path)])
+
+
+def test_calibrate_times_out_naming_the_link(tmp_path):
+    probe = UdpTransport(("127.0.0.1", 0))  # bound, never answers
+    a = probe.local_address
+    with pytest.raises(TransportError, match=r"\[tactile\].*did not answer"):
+        eleven_cmd.NanoLink(LinkSpec("udp", f"{a[0]}:{a[1]}"), "w.toml: [tactile]",
+                            0.3).read_info()
+    probe.close()
+
+
+class _FakeBle(BleTransport):
+    """The GATT side of a BleTransport, without bleak: a Nano that refuses bad payloads."""
+
+    def __init__(self) -> None:  # no connection machinery
+        self.chars = {eleven.CALIBRATION_UUID: tc.encode_calibration(TactileCalibration()),
+                      eleven.DEVICE_INFO_UUID: tc.encode_device_info(tc.DeviceInfo(1, 1, 0x0102))}
+        self.ops: list[str] = []
+
+    def read_char(self, uuid: str, timeout_s: float = 5.0) -> bytes:
+        self.ops.append(f"read {uuid[9:13]}")
+        return self.chars[uuid]
+
+    def write_char(self, uuid: str, data: bytes, timeout_s: float = 5.0) -> None:
+        self.ops.append(f"write {uuid[9:13]}")
+        if isinstance(tc.decode_calibration(data), TactileCalibration):
+            self.chars[uuid] = bytes(data)
+
+    def close(self) -> None:
+        pass
+
+
+def test_nano_link_over_ble_uses_gatt_reads_and_acknowledged_writes():
+    nano = object.__new__(eleven_cmd.NanoLink)
+    nano.where, nano.timeout_s, nano.link = "<ble>", 1.0, _FakeBle()
+    assert nano.read_info() == tc.DeviceInfo(1, 1, 0x0102)
+    want = tc.encode_calibration(TactileCalibration(force_max_n=49.0))
+    assert nano.write_calibration(want) == want
+    assert nano.write_calibration(b"\x02" + want[1:]) == want
+    assert nano.link.ops == ["read 0004", "write 0003", "read 0003", "write 0003", "read 0003"]
+
+
+def test_check_reports_the_vesc_and_nano_firmware(endpoint, tmp_path, capsys):
+    ep = endpoint
+    assert _cli(["eleven", "check", _wiring_file(tmp_path, ep), "--duration-s", "0.3",
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    fw = rep["vesc"]["firmware_detail"]
+    assert fw == {"major": 6, "minor": 6, "hw_name": "SIL_VESC", "fw_name": "tacplan-sil",
+                  "uuid": "5ac0ffee0000000000000001", "hw_type": "VESC", "test_version": 0,
+                  "has_motor_estop": True}
+    assert rep["vesc"]["firmware"] == sil.VESC_FIRMWARE.describe()
+    assert rep["tactile"]["firmware"].startswith("1.0 (notification format v1")
+
+
+def test_driver_queries_the_vesc_firmware(endpoint):
+    ep = endpoint
+    c, t = ep.control_address, ep.tactile_address
+    w = wiring_from_dict({"tactile": {"address": f"{t[0]}:{t[1]}", "timeout_periods": 30.0},
+                          "esp32": {"address": f"{c[0]}:{c[1]}", "status_timeout_s": 0.5},
+                          "vesc": {"port": ep.vesc_port, "telemetry_timeout_s": 0.5}}, "<t>")
+    with eleven.Eleven(w) as drv:
+        assert drv.query_vesc_firmware() == sil.VESC_FIRMWARE
+        assert drv.vesc_decoder.rejected == 0  # the reply is not counted as bad telemetry
