@@ -374,14 +374,6 @@ class Eleven:
             self._event("event", "faults_reset")
         return self.healthy
 
-    def request_estop(self) -> None:
-        """Ask for an e-stop at the next call (safe from a signal handler)."""
-        self._estop_requested = True
-
-    def estop(self, reason: cc.EStopReason = cc.EStopReason.OPERATOR) -> None:
-        """Stop now and for good: zero body command, ESTOP frame, MOTOR_ESTOP (latched)."""
-        first = not self.estopped
-        self.estopped = True
     def query_vesc_firmware(self, timeout_s: float = 0.5) -> vesc.VescFirmware | None:
         """Ask the VESC for COMM_FW_VERSION (it does not feed the app timeout); the decoded
         reply, or None when none came within ``timeout_s``."""
@@ -393,6 +385,14 @@ class Eleven:
             self._pump(0.005)
         return self.vesc_firmware
 
+    def request_estop(self) -> None:
+        """Ask for an e-stop at the next call (safe from a signal handler)."""
+        self._estop_requested = True
+
+    def estop(self, reason: cc.EStopReason = cc.EStopReason.OPERATOR) -> None:
+        """Stop now and for good: zero body command, ESTOP frame, MOTOR_ESTOP (latched)."""
+        first = not self.estopped
+        self.estopped = True
         if first:
             self._event("fault", "estop", reason.name)
         if self._closed:

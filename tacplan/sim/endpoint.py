@@ -38,6 +38,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from tacplan.hardware import control_codec as cc
+from tacplan.hardware import tactile_codec as tcodec
 from tacplan.hardware import vesc
 from tacplan.hardware.eleven import TACTILE_SUBSCRIBE
 from tacplan.hardware.tactile_codec import (
@@ -48,12 +49,15 @@ from tacplan.hardware.tactile_codec import (
 from tacplan.hardware.transports import PtyTransport, UdpTransport
 from tacplan.sim.robot import SimRobot
 from tacplan.types import Command, SweepMode, TentacleCommand
-from tacplan.hardware import tactile_codec as tcodec
 
 log = logging.getLogger(__name__)
 
 FIRMWARE_VERSION = 0x0100
 """The firmware version the simulated ESP32 reports (1.0)."""
+
+VESC_FIRMWARE = vesc.VescFirmware(6, 6, "SIL_VESC", bytes.fromhex("5ac0ffee0000000000000001"),
+                                  False, 0, vesc.HwType.VESC, 0, False, 0, 0, 0, "tacplan-sil")
+"""What the simulated VESC answers to COMM_FW_VERSION."""
 
 
 def newtons_to_fsr_raw(force_n: float, cal: TactileCalibration) -> int:
@@ -65,10 +69,6 @@ def newtons_to_fsr_raw(force_n: float, cal: TactileCalibration) -> int:
     if not math.isfinite(force_n) or force_n <= 0.0:
         return 0
     if force_n >= cal.force_max_n:
-VESC_FIRMWARE = vesc.VescFirmware(6, 6, "SIL_VESC", bytes.fromhex("5ac0ffee0000000000000001"),
-                                  False, 0, vesc.HwType.VESC, 0, False, 0, 0, 0, "tacplan-sil")
-"""What the simulated VESC answers to COMM_FW_VERSION."""
-
         return cal.adc_max
     gr = force_n / cal.k_n_per_s * cal.r_fixed_ohm
     return min(cal.adc_max - 1, max(0, round(cal.adc_max * gr / (1.0 + gr))))
@@ -114,6 +114,7 @@ class SilEndpoint:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.app_timeout_s = app_timeout_s
         self.cal = calibration if calibration is not None else TactileCalibration()
+        self.nano_calibration = tcodec.encode_calibration(self.cal)  # the Nano's stored copy
         self.status_every = max(1, status_every)
         self.dt = 1.0 / (tick_hz if tick_hz is not None else robot.params.sensor_hz)
         self._ctl = UdpTransport(control)
@@ -128,7 +129,6 @@ class SilEndpoint:
         self.tactile_paused = False
         self.stops: list[StopRecord] = []
         self.applied: deque[tuple[float, float, float]] = deque(maxlen=20000)
-        self.nano_calibration = tcodec.encode_calibration(self.cal)  # the Nano's stored copy
         self.ticks = 0
         self.late_ticks = 0
         self.heartbeats = 0
@@ -240,6 +240,8 @@ class SilEndpoint:
         while (d := self._tac.recv(0.0)):
             if d == TACTILE_SUBSCRIBE:
                 self._sub_t = now
+            else:
+                self._on_tactile_request(d)
         if self.ticks % self.status_every == 0:
             self._send_status(now, released)
         if self.ticks % max(1, round(0.5 / self.dt)) == 0 and not self.cut_link:
@@ -256,8 +258,6 @@ class SilEndpoint:
                     self.heartbeats += 1
                     self._last_hb = now
                     self._hb_seq = msg.seq
-            else:
-                self._on_tactile_request(d)
                     if self._tripped and not self.estopped:
                         self._tripped = False
                         log.info("SIL endpoint: fresh heartbeat, watchdog re-armed")
@@ -316,8 +316,28 @@ class SilEndpoint:
                     continue
                 self._on_vesc(cmd, now)
 
+    def _on_tactile_request(self, d: bytes) -> None:
+        """The Nano's calibration and device-info characteristics over UDP (the requests of
+        :mod:`tacplan.hardware.tactile_codec`, ``UDP_*``): a write the codec refuses leaves
+        the stored constants as they were, and every request is answered with what is
+        stored. Stored only: the sim's raw counts keep using ``self.cal``, as a real sensor's
+        readings do not change when its constants are rewritten."""
+        if d[:1] == bytes((tcodec.UDP_CAL_WRITE,)):
+            if isinstance(tcodec.decode_calibration(d[1:]), TactileCalibration):
+                self.nano_calibration = bytes(d[1:])
+        elif d != bytes((tcodec.UDP_CAL_READ,)):
+            if d == bytes((tcodec.UDP_INFO_READ,)):
+                self._tac.send(bytes((tcodec.UDP_INFO_REPLY,)) + tcodec.encode_device_info(
+                    tcodec.DeviceInfo(tcodec.FORMAT_VERSION, tcodec.CALIBRATION_VERSION,
+                                      FIRMWARE_VERSION)))
+            return
+        self._tac.send(bytes((tcodec.UDP_CAL_REPLY,)) + self.nano_calibration)
+
     def _on_vesc(self, cmd: vesc.VescCommand, now: float) -> None:
         c = vesc.CommPacketId
+        if cmd.command == c.FW_VERSION:
+            self._pty.send(vesc.pack_frame(vesc.encode_fw_version_payload(VESC_FIRMWARE)))
+            return
         if cmd.command == c.GET_VALUES_SELECTIVE:
             self._pty.send(vesc.pack_frame(vesc.encode_values_payload(
                 self._values(int(cmd.value or 0), now), selective=True)))
@@ -357,28 +377,8 @@ class SilEndpoint:
     # --- lifecycle ------------------------------------------------------------------------
     def inject_control(self, data: bytes) -> None:
         """Send raw bytes to the control peer (fault tests: corrupt or NaN frames)."""
-    def _on_tactile_request(self, d: bytes) -> None:
-        """The Nano's calibration and device-info characteristics over UDP (the requests of
-        :mod:`tacplan.hardware.tactile_codec`, ``UDP_*``): a write the codec refuses leaves
-        the stored constants as they were, and every request is answered with what is
-        stored. Stored only: the sim's raw counts keep using ``self.cal``, as a real sensor's
-        readings do not change when its constants are rewritten."""
-        if d[:1] == bytes((tcodec.UDP_CAL_WRITE,)):
-            if isinstance(tcodec.decode_calibration(d[1:]), TactileCalibration):
-                self.nano_calibration = bytes(d[1:])
-        elif d != bytes((tcodec.UDP_CAL_READ,)):
-            if d == bytes((tcodec.UDP_INFO_READ,)):
-                self._tac.send(bytes((tcodec.UDP_INFO_REPLY,)) + tcodec.encode_device_info(
-                    tcodec.DeviceInfo(tcodec.FORMAT_VERSION, tcodec.CALIBRATION_VERSION,
-                                      FIRMWARE_VERSION)))
-            return
-        self._tac.send(bytes((tcodec.UDP_CAL_REPLY,)) + self.nano_calibration)
-
         self._ctl.send(data)
 
-        if cmd.command == c.FW_VERSION:
-            self._pty.send(vesc.pack_frame(vesc.encode_fw_version_payload(VESC_FIRMWARE)))
-            return
     def inject_vesc(self, data: bytes) -> None:
         """Write raw bytes on the VESC line (fault tests)."""
         self._pty.send(data)
