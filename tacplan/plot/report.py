@@ -265,8 +265,9 @@ def write_report(folder: str | Path, fmt: str = "md", out: str | Path | None = N
     """Write the report of the campaign in ``folder`` into ``out`` (default
     ``folder/report``): ``report.md`` or ``report.html`` and the figure PNGs beside it.
     Everything is computed and drawn before the first file is written; each file is
-    written atomically, the report last. Raises InputError for a bad ``fmt`` or bad results
-    (:func:`report.load_results`), before anything is written."""
+    written atomically, the report last; a figure file of an earlier report that this one
+    does not draw (Figure 10 without TT columns) is then removed. Raises InputError for a
+    bad ``fmt`` or bad results (:func:`report.load_results`), before anything is written."""
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt!r}: must be one of {', '.join(FORMATS)}")
     res = rep.load_results(folder)
@@ -284,4 +285,7 @@ def write_report(folder: str | Path, fmt: str = "md", out: str | Path | None = N
         paths.append(p)
     target = out_dir / f"report.{fmt}"
     write_text(target, text)
+    for key, (name, _) in rep.FIGURES.items():  # a figure of an earlier report, not drawn now
+        if key not in pngs:
+            (out_dir / name).unlink(missing_ok=True)
     return Written(target, tuple(paths))

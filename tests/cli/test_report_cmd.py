@@ -102,6 +102,16 @@ def test_report_without_tt_columns_renders_the_rest(tmp_path, capsys):
     assert md.count("![") == 5 and "fig10" not in out
 
 
+def test_a_figure_the_new_report_does_not_draw_is_removed(tmp_path, capsys):
+    d = results_dir(tmp_path)
+    assert run(capsys, "report", str(d))[0] == 0
+    fig10 = d / "report" / R.FIGURES["fig10"][0]
+    assert fig10.exists()
+    fixture_rows().drop(columns=list(R.TT_COLUMNS)).to_csv(d / "rows.csv", index=False)
+    assert run(capsys, "report", str(d))[0] == 0
+    assert not fig10.exists() and (d / "report" / R.FIGURES["fig9"][0]).exists()
+
+
 def test_report_is_registered_in_the_tacplan_command():
     args = build_parser().parse_args(["report", "some/dir", "--format", "html"])
     assert args.func.__module__ == "tacplan.cli.report_cmd" and args.format == "html"
