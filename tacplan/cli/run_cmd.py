@@ -9,13 +9,14 @@ from pathlib import Path
 
 from tacplan.atomic import write_text
 from tacplan.config import load_config
+from tacplan.errors import InputError
 from tacplan.experiments.trial import LIGHTING, POLICY_NAMES, TrialSpecIn, run_trial
 from tacplan.sim.course import list_courses, load_course
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``courses``."""
-    r = sub.add_parser("run", help="run one trial on the simulator")
+    r = sub.add_parser("run", help="run one trial on the simulator (or on Eleven: --robot)")
     r.add_argument("--course", default="figure8", metavar="NAME|FILE",
                    help="a shipped course (see `tacplan courses`) or a course TOML file")
     r.add_argument("--lighting", default="indoor", choices=LIGHTING)
@@ -31,7 +32,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--laps", type=int, default=1, help="repetitions to complete")
     r.add_argument("--out", default="out/run", metavar="DIR",
                    help="folder for the MCAP log, the PNG and the summary (default out/run)")
-    r.add_argument("--config", metavar="FILE", help="TOML config overriding the defaults")
+    r.add_argument("--config", metavar="FILE",
+                   help="TOML config overriding the defaults; with --robot eleven: the "
+                        "wiring file (docs/formats.md)")
+    r.add_argument("--robot", default="sim", choices=("sim", "eleven"),
+                   help="sim: the simulator (default); eleven: the robot (or the SIL "
+                        "endpoint) named by the --config wiring file, standing at the "
+                        "course's start pose (the odometry frame = the course frame); "
+                        "default policy layered-dstar")
+    r.add_argument("--stack-config", metavar="FILE",
+                   help="with --robot eleven: the planner config TOML (default: built-in)")
+    r.add_argument("--time-limit", type=float, metavar="S",
+                   help="with --robot eleven: end after S s (default laps x the course's)")
     r.add_argument("--json", action="store_true",
                    help="print exactly one JSON object (the summary) on stdout")
     r.add_argument("--png", action="store_true",
@@ -48,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "other machines)")
     r.add_argument("--live-speed", type=float, default=1.0, metavar="X",
                    help="--live: simulated seconds per wall second (default 1 = real time; "
-                        "0 = as fast as the simulator goes)")
+                        "0 = as fast as the simulator goes; a robot is never paced)")
     r.set_defaults(func=_run)
     c = sub.add_parser("courses", help="list the shipped courses")
     c.add_argument("--json", action="store_true")
@@ -69,7 +81,8 @@ def _progress_bar(enabled: bool):
 
 
 def _live(args: argparse.Namespace):
-    """``--live``: the live view's options (the URL printed on stderr once it listens)."""
+    """``--live``: the live view's options (the URL printed on stderr once it listens).
+    A robot runs in real time already: it is never paced (``speed`` 0)."""
     if not args.live:
         return None
     from tacplan.live import LiveOptions
@@ -78,7 +91,8 @@ def _live(args: argparse.Namespace):
         print(f"live view: {url} (Foxglove → Open connection → Foxglove WebSocket)",
               file=sys.stderr, flush=True)
 
-    return LiveOptions(args.live_host, args.port, args.live_speed, announce)
+    speed = args.live_speed if getattr(args, "robot", "sim") == "sim" else 0.0
+    return LiveOptions(args.live_host, args.port, speed, announce)
 
 
 def _fresh_outputs(out: Path, stem: str) -> None:
@@ -124,6 +138,13 @@ def _report(args: argparse.Namespace, cfg, out: Path, stem: str, res, meta: dict
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.robot != "sim":
+        from tacplan.cli.robot_cmd import run_on_robot
+
+        return run_on_robot(args)
+    if args.stack_config is not None or args.time_limit is not None:
+        raise InputError("--stack-config and --time-limit need --robot eleven (the "
+                         "simulator's config is --config)")
     if args.task == "explore":
         return _explore(args)
     if args.policy is None:

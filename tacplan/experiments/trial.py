@@ -45,7 +45,7 @@ from tacplan.sim.camera import Lighting
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.sim.route import PurePursuit, RouteTracker
-from tacplan.stack import ALGORITHMS, Stack, TickResult, algorithm
+from tacplan.stack import ALGORITHMS, Algorithm, Stack, TickResult, algorithm
 from tacplan.types import RobotState, TactileSample
 
 log = logging.getLogger(__name__)
@@ -134,6 +134,20 @@ class StuckDetector:
                 math.hypot(x_m - x_old, y_m - y_old) < self.distance_m)
 
 
+def course_world_and_stack(config: Config, course: Course, alg: Algorithm,
+                           start_xy: tuple[float, float], worker_mode: str = "deferred"
+                           ) -> tuple[WorldModel, Stack]:
+    """The world model on ``course``'s grid (with a ray horizon's margin) and the stack of
+    ``alg`` following the course's route from ``start_xy`` (world frame); the planner
+    ``worker_mode`` is ``deferred`` in the simulator, ``thread`` on a robot."""
+    margin = config.rays.horizon_m + 0.5  # rays from anywhere on the course stay on the grid
+    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+    route = course.route
+    stack = Stack.build(config, world, alg, route.centre_line, route.closed, start_xy,
+                        worker_mode=worker_mode)
+    return world, stack
+
+
 def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
                 samples: list[TactileSample], res: TickResult) -> None:
     """Record what every task logs for one tick: samples, contacts, odometry and truth,
@@ -192,13 +206,9 @@ def run_trial(spec: TrialSpecIn, config: Config,
     rng = np.random.default_rng(spec.seed)
     sim_params = SimParams.from_dict(None)
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
-    margin = config.rays.horizon_m + 0.5  # rays from anywhere on the course stay on the grid
-    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
     start = robot.state()
-    route = course.route
     alg = algorithm(spec.policy, spec.gate)
-    stack = Stack.build(config, world, alg, route.centre_line, route.closed,
-                        (start.odom.x_m, start.odom.y_m))
+    world, stack = course_world_and_stack(config, course, alg, (start.odom.x_m, start.odom.y_m))
     tracker = RouteTracker(course, start.true_pose.x_m, start.true_pose.y_m)
     tt = RouteTT.for_route(config, world.geometry, (start.odom.x_m, start.odom.y_m),
                            tracker.point_ahead(config.metrics.tt_goal_m))

@@ -347,6 +347,14 @@ class Eleven:
         """True when no watchdog, fault or e-stop holds the robot stopped."""
         return not (self.estopped or self._fault_latched or self.watchdogs.tripped)
 
+    @property
+    def latched(self) -> bool:
+        """True when the robot is held stopped until :meth:`reset_faults` (for good after an
+        e-stop): an e-stop, a latched fault, or a tripped watchdog without
+        ``[limits].auto_resume`` (with it, a trip clears by itself once inputs are healthy)."""
+        return (self.estopped or self._fault_latched
+                or (self.watchdogs.tripped and not self.limits.auto_resume))
+
     def _supervise(self) -> None:
         if self._estop_requested and not self.estopped:
             self.estop(cc.EStopReason.OPERATOR)

@@ -6,7 +6,9 @@ What it emulates, each on its own link:
 - the **Nano 33 BLE**: tactile notifications (:mod:`tacplan.hardware.tactile_codec`) over a
   UDP socket, streamed to whoever subscribed last (the one-byte datagram
   :data:`tacplan.hardware.eleven.TACTILE_SUBSCRIBE`, within the last 3 s); the sim's newtons and
-  radians go back to raw counts through the inverse of the calibration curves;
+  radians go back to raw counts through the inverse of the calibration curves; the device
+  time is the endpoint's wall clock at the tick (µs since start), as the Nano's timer is real
+  time (sim time falls behind the wall clock whenever the host stalls the tick thread);
 - the **ESP32-S3**: control frames (:mod:`tacplan.hardware.control_codec`) over a second UDP
   socket; STATUS every ``status_every`` ticks and TELEMETRY twice a second, to the address
   the last frame came from; its **heartbeat watchdog**: a body command applies only while
@@ -23,7 +25,15 @@ A tick thread advances the sim one sensor period per tick at wall-clock rate (83
 endpoint is running when constructed and stops on :meth:`SilEndpoint.close`. Fault
 injection for tests: ``cut_link`` (the control link drops everything both ways),
 ``tactile_paused`` (the Nano stops notifying). Measured: ``stops`` lists each watchdog stop
-with its latency from the last heartbeat (s).
+with its latency from the last heartbeat (s); ``last_received`` is the last body command
+(v, ω) that came over the link, applied or not.
+
+*Sessions*: a host run is one stream of control frames. When no control frame has arrived
+for ``new_session_after_s`` (a client closed; None: never), the next heartbeat starts a new
+session: a fresh sim robot on the same course at its start pose (its noise streams spawned
+from the last one's), the heartbeat watchdog, e-stop and joint state cleared — the robot is
+placed back at the start, as an operator would before the next run (``sessions`` counts
+them). The first session drives the robot given to the constructor.
 """
 
 from __future__ import annotations
@@ -109,8 +119,12 @@ class SilEndpoint:
                  tactile: tuple[str, int] = ("127.0.0.1", 0), pty_link: str | None = None,
                  heartbeat_timeout_s: float = 0.05, app_timeout_s: float = 0.25,
                  calibration: TactileCalibration | None = None, status_every: int = 2,
-                 tick_hz: float | None = None) -> None:
+                 tick_hz: float | None = None, new_session_after_s: float | None = 2.0
+                 ) -> None:
         self.robot = robot
+        self.new_session_after_s = new_session_after_s
+        self.sessions = 1
+        self._last_rx: float | None = None
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.app_timeout_s = app_timeout_s
         self.cal = calibration if calibration is not None else TactileCalibration()
@@ -133,6 +147,7 @@ class SilEndpoint:
         self.late_ticks = 0
         self.heartbeats = 0
         self.body_commands = 0
+        self.last_received: tuple[float, float] | None = None
         self.estopped = False
         self._control = cc.ControlStreamDecoder()
         self._vparser = vesc.VescFrameParser()
@@ -232,7 +247,8 @@ class SilEndpoint:
         self.ticks += 1
         if not self.tactile_paused and self._tac.peer is not None and now - self._sub_t < 3.0:
             raw = RawTactileSample(
-                seq=sample.seq & 0xFFFF, t_us=round(sample.t_s * 1e6) & 0xFFFFFFFF,
+                seq=sample.seq & 0xFFFF,
+                t_us=round((now - self._t_start) * 1e6) & 0xFFFFFFFF,  # the Nano's clock
                 fsr_raw=newtons_to_fsr_raw(sample.fsr_n, self.cal),
                 bend_raw=radians_to_bend_raw(sample.bend_rad, self.cal),
                 flags=1 if sample.fsr_n >= self.cal.force_max_n else 0)
@@ -254,6 +270,11 @@ class SilEndpoint:
             if self.cut_link:
                 continue  # the radio is dead: nothing arrives
             for msg in self._control.feed(data):
+                gap = self.new_session_after_s
+                if (isinstance(msg, cc.Heartbeat) and gap is not None
+                        and self._last_rx is not None and now - self._last_rx > gap):
+                    self._new_session()
+                self._last_rx = now
                 if isinstance(msg, cc.Heartbeat):
                     self.heartbeats += 1
                     self._last_hb = now
@@ -264,6 +285,7 @@ class SilEndpoint:
                 elif isinstance(msg, cc.BodyCommand):
                     self.body_commands += 1
                     self._last_body = now
+                    self.last_received = (msg.v_mps, msg.omega_radps)
                     if not self._tripped and not self.estopped and self._last_hb is not None:
                         with self._lock:
                             self._body = (msg.v_mps, msg.omega_radps)
@@ -273,6 +295,25 @@ class SilEndpoint:
                         self._body = (0.0, 0.0)
         self._rx_ok = self._control.frames_ok
         self._rx_bad = self._control.rejected
+
+    def _new_session(self) -> None:
+        """A fresh sim robot at the course's start pose and cleared link state (tick
+        thread only)."""
+        old = self.robot
+        fresh = SimRobot(old.course, old.params, old.rng.spawn(1)[0], old.config,
+                         lighting=old.lighting, lux=old.lux)
+        with self._lock:
+            self.robot = fresh
+            self._body = (0.0, 0.0)
+        old.close()
+        self._last_hb = self._last_body = None
+        self._tripped = False
+        self.estopped = False
+        self._joint_target = None
+        self._vesc_estop_until = -math.inf
+        self.sessions += 1
+        log.info("SIL endpoint: session %d, the robot is back at the start pose",
+                 self.sessions)
 
     def _watch(self, now: float) -> None:
         """The ESP32's heartbeat watchdog."""

@@ -309,7 +309,7 @@ def test_calibration_round_trips_through_the_endpoint():
 def test_wiring_file_loads_and_errors_name_the_key(tmp_path):
     w = load_wiring(EXAMPLE)
     assert w.tactile.link.kind == "udp" and w.vesc.link.baud == 115200
-    assert w.tactile.timeout_s == pytest.approx(6 / 83)
+    assert w.tactile.timeout_s == pytest.approx(30 / 83)  # SIL on a loaded host: see the file
     base = ('[tactile]\naddress = "127.0.0.1:1"\n[esp32]\naddress = "127.0.0.1:2"\n'
             '[vesc]\nport = "/dev/null"\n')
     cases = {
