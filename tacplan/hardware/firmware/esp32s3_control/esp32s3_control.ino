@@ -149,13 +149,20 @@ static void vesc_motor_estop(uint32_t now) {
 }
 
 /* Pi -> VESC: each datagram holds whole frames; each one passes or is dropped alone. */
+static void vesc_datagram_from_pi(const uint8_t *buf, int n);
+
 static void vesc_from_pi() {
     static uint8_t buf[1024];
-    const int len = vesc_udp.parsePacket();
-    if (len <= 0) return;
-    const int n = vesc_udp.read(buf, sizeof buf);
-    vesc_peer_ip = vesc_udp.remoteIP();
-    vesc_peer_port = vesc_udp.remotePort();
+    for (int k = 0; k < 8; k++) { /* the Pi sends a few frames per tick */
+        if (vesc_udp.parsePacket() <= 0) return;
+        const int n = vesc_udp.read(buf, sizeof buf);
+        vesc_peer_ip = vesc_udp.remoteIP();
+        vesc_peer_port = vesc_udp.remotePort();
+        vesc_datagram_from_pi(buf, n);
+    }
+}
+
+static void vesc_datagram_from_pi(const uint8_t *buf, int n) {
     size_t at = 0;
     while (n > 0 && at < (size_t)n) {
         const size_t rest = (size_t)n - at;
