@@ -468,7 +468,9 @@ def clearance_field(free: Any, resolution_m: float) -> np.ndarray:
     if rows.size == 0:
         return out
     sl = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-    d = ndimage.distance_transform_edt(np.pad(fm[sl], 1))[1:-1, 1:-1]
+    padded = np.zeros((rows[-1] - rows[0] + 3, cols[-1] - cols[0] + 3), dtype=bool)
+    padded[1:-1, 1:-1] = fm[sl]
+    d = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
     out[sl] = d * resolution_m
     return out
 
@@ -477,7 +479,7 @@ _STRUCT = {4: ndimage.generate_binary_structure(2, 1), 8: np.ones((3, 3), dtype=
 
 
 def widest_path_value(free: Any, phi: Any, start: tuple[int, int], goal: Any,
-                      connectivity: int = 8) -> float:
+                      connectivity: int = 8, hint_m: float | None = None) -> float:
     """The value of :func:`tactile_traversability` (same paths, same ``-inf``), to a goal
     cell ``(iy, ix)`` or a goal *set* (a bool mask: the best of its free cells), without a
     Python loop over cells.
@@ -487,9 +489,17 @@ def widest_path_value(free: Any, phi: Any, start: tuple[int, int], goal: Any,
     which they do; found by bisection over the sorted distinct ``φ`` of that component,
     ``≤ min(φ(start), max φ(goal))``, one ``scipy.ndimage.label`` per step (≈ log₂ of the
     component's cell count) on the component's bounding box. ``φ`` is the margin field
-    itself (half width and penalty already subtracted, :func:`margin_field`)."""
+    itself (half width and penalty already subtracted, :func:`margin_field`).
+
+    ``hint_m`` (e.g. the previous value on a slowly changing map) only saves work: the
+    largest ``φ ≤ hint`` and the next value above it are tested first, and when the first
+    is feasible and the second is not it is the answer (two labels, no sort); otherwise the
+    bisection runs on the side of the hint that holds ``T``. The result never depends on
+    it."""
     fm = np.asarray(free, dtype=bool)
-    ph = np.broadcast_to(np.asarray(phi, dtype=np.float64), fm.shape)
+    ph = np.asarray(phi, dtype=np.float64)
+    if ph.shape != fm.shape:
+        ph = np.broadcast_to(ph, fm.shape)
     if isinstance(goal, tuple):
         gm = np.zeros(fm.shape, dtype=bool)
         gm[goal] = True
@@ -514,13 +524,33 @@ def widest_path_value(free: Any, phi: Any, start: tuple[int, int], goal: Any,
     comp, ph, g = comp[sl], ph[sl], g[sl]
     s = (start[0] - sl[0].start, start[1] - sl[1].start)
     top = min(ph[s], ph[g].max())
-    vals = np.unique(ph[comp])
-    vals = vals[vals <= top]
-    lo, hi = 0, len(vals) - 1  # vals[lo] is feasible (the whole component), above hi not
+
+    def feasible(theta: float) -> bool:
+        lab2, _ = ndimage.label(comp & (ph >= theta), st)
+        return bool(np.any(lab2[g] == lab2[s]))
+
+    floor, ceil = -math.inf, top  # T lies in [floor, ceil]
+    if hint_m is not None and not math.isnan(hint_m):
+        below = ph[comp & (ph <= min(hint_m, top))]
+        if below.size:
+            theta = float(below.max())
+            if feasible(theta):
+                above = ph[comp & (ph > theta) & (ph <= top)]
+                if above.size == 0:
+                    return theta
+                nxt = float(above.min())
+                if not feasible(nxt):
+                    return theta
+                floor = nxt
+            else:
+                ceil = float(np.max(ph[comp & (ph < theta)], initial=-math.inf))
+    cand = ph[comp]
+    vals = np.unique(cand[(cand >= floor) & (cand <= ceil)])
+    # vals[0] is feasible: the component's minimum, or a value shown feasible above
+    lo, hi = 0, len(vals) - 1
     while lo < hi:
         mid = (lo + hi + 1) // 2
-        lab2, _ = ndimage.label(comp & (ph >= vals[mid]), st)
-        if np.any(lab2[g] == lab2[s]):
+        if feasible(vals[mid]):
             lo = mid
         else:
             hi = mid - 1
@@ -565,41 +595,61 @@ def route_tt_fields(world: Any, pose: Any, rays: Any | None, params: Any,
     - ``φ = c − w/2 − p`` (:func:`margin_field`, :func:`tt_penalty`); ``φ`` is only
       meaningful on F.
     """
-    geom = world.geometry
     occ = world.occupancy
     full = np.asarray(occ.logodds) < occ.l_free
     ny, nx = full.shape
     sl = window if window is not None else (slice(0, ny), slice(0, nx))
-    free = full[sl]
-    if window is not None and np.count_nonzero(free) != np.count_nonzero(full):
+    if window is not None and np.count_nonzero(full[sl]) != np.count_nonzero(full):
         raise ValueError("route_tt_fields: the window must hold every free cell")
+    return _tt_fields(world, pose, rays, params, full, sl)
+
+
+def _tt_fields(world: Any, pose: Any, rays: Any | None, params: Any, full: np.ndarray,
+               sl: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
+    geom = world.geometry
+    ny, nx = full.shape
+    free = full[sl]
     clearance = clearance_field(free, geom.resolution_m)  # off-window cells: not free
     half_w = 0.5 * world.config.robot.width_m
-    k = max(0, round(half_w / geom.resolution_m))
-    r0, r1 = max(sl[0].start - k, 0), min(sl[0].stop + k, ny)
-    c0, c1 = max(sl[1].start - k, 0), min(sl[1].stop + k, nx)
-    mem = np.asarray(world.memory.values())[r0:r1, c0:c1]
-    near = ndimage.maximum_filter(mem, size=2 * k + 1, mode="constant", cval=0.0)
-    near = near[sl[0].start - r0:sl[0].stop - r0, sl[1].start - c0:sl[1].stop - c0]
-    tau = np.zeros(free.shape)
+    pen = np.zeros(free.shape)
+    if params.tt_memory_weight_m > 0:
+        k = max(0, round(half_w / geom.resolution_m))
+        r0, r1 = max(sl[0].start - k, 0), min(sl[0].stop + k, ny)
+        c0, c1 = max(sl[1].start - k, 0), min(sl[1].stop + k, nx)
+        mem = np.asarray(world.memory.values())[r0:r1, c0:c1]
+        if mem.size and mem.max() > 0:
+            near = ndimage.maximum_filter(mem, size=2 * k + 1, mode="constant", cval=0.0)
+            near = near[sl[0].start - r0:sl[0].stop - r0, sl[1].start - c0:sl[1].stop - c0]
+            pen += tt_penalty(near, 0.0, params.tt_memory_weight_m, params.tt_memory_half,
+                              0.0)
     if rays is not None and params.tt_terrain_weight_m > 0 and len(rays.headings_rad) >= 2:
-        hd = np.asarray(rays.headings_rad, dtype=np.float64)
-        n = len(hd)
-        step = (hd[1] - hd[0]) % (2 * math.pi)
-        cx, cy = _cell_centres(geom, sl)
-        dx, dy = cx - pose.x_m, cy - pose.y_m
-        near_robot = np.hypot(dx, dy) <= world.rays.horizon_m
-        rel = (np.arctan2(dy, dx) - hd[0]) % (2 * math.pi)
-        if abs(n * step - 2 * math.pi) < 1e-9:  # the rays tile the circle
-            j = np.rint(rel / step).astype(np.int64) % n
-            ok = near_robot
-        else:
-            rel = np.where(rel > math.pi + 0.5 * (n - 1) * step, rel - 2 * math.pi, rel)
-            j = np.rint(rel / step).astype(np.int64)
-            ok = near_robot & (j >= 0) & (j < n)
-        tau[ok] = np.asarray(rays.terrain.tau, dtype=np.float64)[j[ok]]
-    pen = tt_penalty(near, tau, params.tt_memory_weight_m, params.tt_memory_half,
-                     params.tt_terrain_weight_m)
+        # only cells within the horizon get a τ̂: work on their bounding box in the window
+        res, hz = geom.resolution_m, world.rays.horizon_m
+        y0 = max(sl[0].start, math.floor((pose.y_m - hz - geom.origin_y_m) / res))
+        y1 = min(sl[0].stop, math.ceil((pose.y_m + hz - geom.origin_y_m) / res) + 1)
+        x0 = max(sl[1].start, math.floor((pose.x_m - hz - geom.origin_x_m) / res))
+        x1 = min(sl[1].stop, math.ceil((pose.x_m + hz - geom.origin_x_m) / res) + 1)
+        if y1 > y0 and x1 > x0:
+            box = (slice(y0, y1), slice(x0, x1))
+            hd = np.asarray(rays.headings_rad, dtype=np.float64)
+            n = len(hd)
+            step = (hd[1] - hd[0]) % (2 * math.pi)
+            cx, cy = _cell_centres(geom, box)
+            dx, dy = cx - pose.x_m, cy - pose.y_m
+            near_robot = np.hypot(dx, dy) <= hz
+            rel = (np.arctan2(dy, dx) - hd[0]) % (2 * math.pi)
+            if abs(n * step - 2 * math.pi) < 1e-9:  # the rays tile the circle
+                j = np.rint(rel / step).astype(np.int64) % n
+                ok = near_robot
+            else:
+                rel = np.where(rel > math.pi + 0.5 * (n - 1) * step, rel - 2 * math.pi, rel)
+                j = np.rint(rel / step).astype(np.int64)
+                ok = near_robot & (j >= 0) & (j < n)
+            tau = np.zeros((y1 - y0, x1 - x0))
+            tau[ok] = np.asarray(rays.terrain.tau, dtype=np.float64)[j[ok]]
+            sub = pen[y0 - sl[0].start:y1 - sl[0].start, x0 - sl[1].start:x1 - sl[1].start]
+            sub += tt_penalty(0.0, tau, 0.0, params.tt_memory_half,
+                              params.tt_terrain_weight_m)
     return free, margin_field(clearance, half_w, pen)
 
 
@@ -678,9 +728,9 @@ class RouteTT:
         if rows.size == 0 or not fm[self.start]:
             return -math.inf
         sl = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-        free, phi = route_tt_fields(world, pose, rays, self.params, sl)
+        free, phi = _tt_fields(world, pose, rays, self.params, fm, sl)
         s = (self.start[0] - rows[0], self.start[1] - cols[0])
-        return widest_path_value(free, phi, s, self.goal[sl])
+        return widest_path_value(free, phi, s, self.goal[sl], hint_m=self.current)
 
     def update(self, t_s: float, world: Any, pose: Any, rays: Any | None = None) -> float:
         """Recompute ``T_s`` when :meth:`due`; return the running bound ``T̲_t``."""

@@ -64,21 +64,27 @@ grids = st.tuples(st.integers(1, 7), st.integers(1, 7)).flatmap(
         st.just(s), st.integers(0, s[0] * s[1] - 1), st.integers(0, s[0] * s[1] - 1)))
 
 
-@settings(max_examples=300, deadline=None)
-@given(grids, st.sampled_from([4, 8]))
-def test_widest_path_value_equals_the_dijkstra_oracle(g, connectivity):
+HINTS = st.one_of(st.none(), st.just(-math.inf), st.just(math.inf),
+                 st.sampled_from([-0.1, 0.0, 0.05, 0.1, 0.2, 0.3]), st.floats(-0.3, 0.5))
+
+
+@settings(max_examples=400, deadline=None)
+@given(grids, st.sampled_from([4, 8]), HINTS)
+def test_widest_path_value_equals_the_dijkstra_oracle(g, connectivity, hint):
     free_l, phi_l, shape, a, b = g
     free = np.array(free_l).reshape(shape)
     phi = np.array(phi_l).reshape(shape)  # few distinct values: ties everywhere
     start, goal = divmod(a, shape[1]), divmod(b, shape[1])
     want = tactile_traversability(free, phi, 0.0, start, goal, 0.0, connectivity).value
     assert widest_path_value(free, phi, start, goal, connectivity) == want
+    assert widest_path_value(free, phi, start, goal, connectivity, hint_m=hint) == want
     # a goal set: the best of its cells
     gm = np.zeros(shape, dtype=bool)
     gm[goal] = True
     gm[divmod((a + b) % (shape[0] * shape[1]), shape[1])] = True
-    assert widest_path_value(free, phi, start, gm, connectivity) == \
-        _oracle_to_set(free, phi, start, gm, connectivity)
+    want = _oracle_to_set(free, phi, start, gm, connectivity)
+    assert widest_path_value(free, phi, start, gm, connectivity) == want
+    assert widest_path_value(free, phi, start, gm, connectivity, hint_m=hint) == want
 
 
 def test_widest_path_value_bad_input_and_a_realistic_grid():
@@ -97,6 +103,8 @@ def test_widest_path_value_bad_input_and_a_realistic_grid():
     phi = clr - 0.05
     want = tactile_traversability(free, clr, 0.0, (60, 12), (60, 147), 0.05).value
     assert widest_path_value(free, phi, (60, 12), (60, 147)) == want
+    for hint in (want, want - 0.01, want + 0.01, -1.0, 1.0):
+        assert widest_path_value(free, phi, (60, 12), (60, 147), hint_m=hint) == want
 
 
 @settings(max_examples=150, deadline=None)
