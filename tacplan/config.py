@@ -88,6 +88,11 @@ class MemoryConfig:
     alpha: float = _f(_positive)
     sweep_clear_factor: float = _f(_frac_upper)
     renormalise_below: float = _f(_unit_open)
+    contact_arc_m: float = _f(_non_negative, "a contact deposits α on the arm's arc this far "
+                              "back from the tip (capped at the arm); 0: the tip cell only")
+    arm_contact_bend_deg: float = _f(_non_negative, "|bend| at or above which a sample "
+                                     "without tip force is a mid-arm contact (memory only); "
+                                     "0: off")
 
 
 @dataclass(frozen=True, slots=True)

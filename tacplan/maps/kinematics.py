@@ -9,7 +9,11 @@ Bend models (the CNT yarn reports the arm's total bend angle β, ``bend_rad``):
   ``(L·sin β / β, L·(1 − cos β) / β)`` (→ ``(L, 0)`` as β → 0), rotated by φ.
 
 The contact point is the tip (the FSR is at the tip); its bearing is measured in the robot
-frame from the body centre.
+frame from the body centre. :meth:`TentacleKinematics.arm_points_robot` gives points along
+the bent arm at arc lengths ``s`` from the mount (the sub-arc of length ``s`` has bend
+``β·s/L`` under ``arc``; ``(s, 0)`` in the arm frame under ``rigid``), so ``s = L`` is the
+tip: the arm's *contact arc* (paper §4.3, "the CNT flexure localizes contact arcs along the
+arm"), used by the world model's memory deposit.
 """
 
 from __future__ import annotations
@@ -49,6 +53,18 @@ class TentacleKinematics:
             ax, ay = arc_tip(self.cfg.arm_length_m, bend_rad)
         c, s = np.cos(joint_rad), np.sin(joint_rad)
         return (self.cfg.mount_x_m + c * ax - s * ay, self.cfg.mount_y_m + s * ax + c * ay)
+
+    def arm_points_robot(self, joint_rad: float, bend_rad: float, s_m: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """Points of the arm at arc lengths ``s_m`` (m, from the mount, 0 … L) in the robot
+        frame (m), for joint angle φ and total bend β (``s = L`` gives :meth:`tip_robot`)."""
+        s = np.asarray(s_m, dtype=np.float64)
+        if self.cfg.bend_model == "rigid":
+            ax, ay = s, np.zeros_like(s)
+        else:
+            ax, ay = arc_tip(s, bend_rad * s / self.cfg.arm_length_m)
+        c, sn = math.cos(joint_rad), math.sin(joint_rad)
+        return (self.cfg.mount_x_m + c * ax - sn * ay, self.cfg.mount_y_m + sn * ax + c * ay)
 
     def mount_world(self, pose: Pose2) -> tuple[float, float]:
         """The joint's position in the world frame."""

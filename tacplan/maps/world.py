@@ -6,7 +6,19 @@ contact at the tentacle tip (:mod:`tacplan.maps.kinematics`). Per sample:
 
 1. the memory decays by ``2^(−dt/T½)`` and gains α at the contact cell (and, with
    ``[policy] mem_strip_width_m > 0``, at every cell of the strip field within half that
-   width of it: :mod:`tacplan.maps.memory`);
+   width of it: :mod:`tacplan.maps.memory`). With ``[memory] contact_arc_m = a > 0`` the
+   "x" of the paper's ``α·1{contact at x}`` is every cell of the *contact arc* instead — the
+   bent arm (joint φ, bend β, :meth:`~tacplan.maps.kinematics.TentacleKinematics.
+   arm_points_robot`) at arc lengths ``s ∈ [max(L − a, 0), L]``, sampled every half cell,
+   each distinct cell α once (§4.3: "the CNT flexure localizes contact arcs along the
+   arm"). The arm lies in free space, so this memory sits where rays pass before ``d_free``
+   cuts them, unlike the tip cell (which is also OCCUPIED). With ``[memory]
+   arm_contact_bend_deg = b > 0`` a sample without tip force (FSR below the contact
+   threshold) but ``|β| ≥ b`` is a *mid-arm contact* (something bent the arm inside its
+   reach, as a corner does, leaving the FSR at ≈ 0): it deposits α on the same contact arc
+   (on the tip cell when ``a = 0``) but is not a :class:`~tacplan.types.Contact` and raises
+   no occupancy (where along the arm it touched is not known); :attr:`arm_contacts` counts
+   them. Both 0 (the defaults) is the tip cell only;
 2. the contact cell's occupancy rises by ``l_hit``;
 3. while the tip touches nothing, once the joint has turned by one cell at the tip
    (``resolution / arm_length`` rad) since the last contact-free sample swept from, the
@@ -92,6 +104,15 @@ class WorldModel:
         self._sweep_step = geometry.resolution_m / config.tentacle.arm_length_m
         self._footprint_pose: Pose2 | None = None
         self._last_t_s = float(t_s)
+        mc, arm_m = config.memory, config.tentacle.arm_length_m
+        self._arc_s: np.ndarray | None = None  # arc lengths of the contact arc's samples
+        if mc.contact_arc_m > 0:
+            s0 = max(arm_m - mc.contact_arc_m, 0.0)
+            n = max(2, math.ceil((arm_m - s0) / (0.5 * geometry.resolution_m)) + 1)
+            self._arc_s = np.linspace(s0, arm_m, n)
+        self._arm_bend_rad = (math.radians(mc.arm_contact_bend_deg)
+                              if mc.arm_contact_bend_deg > 0 else math.inf)
+        self.arm_contacts = 0
         self.contacts: list[Contact] = []
         self.dropped_contacts = 0
 
@@ -137,13 +158,27 @@ class WorldModel:
                     dropped += 1
                 else:
                     contacts.append(c)
+            arm_contact = not in_contact and abs(smp.bend_rad) >= self._arm_bend_rad
+            mem_cells: np.ndarray | int | None = cell
+            if arm_contact:
+                self.arm_contacts += 1
+                mem_cells = None
+                if self._arc_s is None:
+                    tx, ty = self.kinematics.tip_world(pose, smp.joint_rad, smp.bend_rad)
+                    mem_cells = self.geometry.cell_of(tx, ty)
+            if (cell is not None or arm_contact) and self._arc_s is not None:
+                mem_cells = self._arc_cells(pose, smp)
             dt = smp.t_s - self._last_t_s
-            self.memory.step(dt if dt > 0 else 0.0, cell)
+            self.memory.step(dt if dt > 0 else 0.0, mem_cells)
             self._last_t_s = max(self._last_t_s, smp.t_s)
             if cell is not None:
                 self.occupancy.add_one(cell, l_hit)
                 self.version += 1  # memory changed even where occupancy is saturated
                 self._changed_at[cell] = self.version
+            if isinstance(mem_cells, np.ndarray):
+                self._touch(mem_cells)
+            elif mem_cells is not None and cell is None:
+                self._touch(np.array([mem_cells]))
             if in_contact:
                 self._anchor = None
             elif self._anchor is None:
@@ -161,6 +196,16 @@ class WorldModel:
         self.contacts.extend(contacts)
         self.dropped_contacts += dropped
         return UpdateReport(tuple(contacts), dropped)
+
+    def _arc_cells(self, pose: Pose2, smp: TactileSample) -> np.ndarray:
+        """Distinct cells of the contact arc: the bent arm's points at the arc lengths
+        ``[L − contact_arc_m, L]`` (every half cell, the tip included), off-grid ones left
+        out."""
+        assert self._arc_s is not None
+        ax, ay = self.kinematics.arm_points_robot(smp.joint_rad, smp.bend_rad, self._arc_s)
+        wx, wy = pose.to_world(ax, ay)
+        cells, _ = self.geometry.cells_of_points(wx, wy)
+        return np.unique(cells)
 
     def _sweep(self, pose: Pose2, a: TactileSample, b: TactileSample) -> None:
         """Mark free the triangle the arm swept from sample ``a`` to ``b`` (no contact)."""
