@@ -16,6 +16,7 @@ import base64
 import json
 import math
 import queue
+import re
 import socket
 import struct
 import threading
@@ -45,7 +46,7 @@ from tacplan.logs import (
     read_log,
 )
 from tacplan.maps.grid import GridGeometry
-from tacplan.types import Contact, Path, Pose2
+from tacplan.types import Contact, Path, Pose2, SpeedLimit
 
 # foxglove-sdk 0.30 serves protocol v1 of the Foxglove WebSocket spec (serverInfo, advertise,
 # subscribe, binary messageData 0x01) under the subprotocol name "foxglove.sdk.v1" and refuses
@@ -304,6 +305,63 @@ def test_memory_recorder_alone_serves_live_and_keeps_the_operator_topics():
     assert data.count("/global_path") == 1 + 2
 
 
+# Which foxglove-sdk message class a JSON field holds, by field name (not by our schemas).
+_FIELD_CLASS = {"timestamp": "Timestamp", "lifetime": "Duration", "pose": "Pose",
+                "poses": "Pose", "position": "Vector3", "orientation": "Quaternion",
+                "size": "Vector3", "points": "Point3", "color": "Color", "colors": "Color",
+                "cell_size": "Vector2", "fields": "PackedElementField",
+                "entities": "SceneEntity", "deletions": "SceneEntityDeletion",
+                "cubes": "CubePrimitive", "spheres": "SpherePrimitive",
+                "lines": "LinePrimitive", "texts": "TextPrimitive", "metadata": "KeyValuePair",
+                "arrows": "ArrowPrimitive", "cylinders": "CylinderPrimitive",
+                "triangles": "TriangleListPrimitive", "models": "ModelPrimitive"}
+_ENUMS = {("LinePrimitive", "type"): ("LinePrimitiveLineType",
+                                      ["LineStrip", "LineLoop", "LineList"]),
+          ("PackedElementField", "type"): ("PackedElementFieldNumericType",
+                                           ["Unknown", "Uint8", "Int8", "Uint16", "Int16",
+                                            "Uint32", "Int32", "Float32", "Float64"])}
+
+
+def _as_sdk(cls_name: str, d: dict):
+    """Build the foxglove-sdk's own typed message from one of our JSON payloads: a field
+    name the SDK does not know raises TypeError, a wrong value type raises too."""
+    import foxglove.messages as fm
+
+    if cls_name in ("Timestamp", "Duration"):
+        return getattr(fm, cls_name)(d["sec"], d["nsec"])
+    kw = {}
+    for k, v in d.items():
+        if (cls_name, k) in _ENUMS:
+            enum, names = _ENUMS[cls_name, k]
+            kw[k] = getattr(getattr(fm, enum), names[v])
+        elif k == "data" and cls_name == "Grid":
+            kw[k] = base64.b64decode(v)
+        elif isinstance(v, list) and k in _FIELD_CLASS:
+            kw[k] = [_as_sdk(_FIELD_CLASS[k], x) for x in v]
+        elif isinstance(v, dict):
+            kw[k] = _as_sdk(_FIELD_CLASS[k], v)
+        else:
+            kw[k] = v
+    return getattr(fm, cls_name)(**kw)
+
+
+def test_operator_payloads_are_the_sdk_messages_of_their_schema_name():
+    """Independent of our JSON schemas: each payload builds the foxglove-sdk's typed message
+    named by its schema (field names, nesting, enum values), which encodes."""
+    mem = MemoryRecorder(META)
+    rec = RunRecorder(mem)
+    _drive(rec)
+    rec.operator.robot(1.0, Pose2(0.0, 0.0, 0.0), 0.5, 0.3, (0.1, 0.0), (0.4, 0.1), True,
+                       SpeedLimit(0.1, "mpc", "risk"))
+    data = mem.data()
+    for topic in OPERATOR_TOPICS:
+        name = OPERATOR_TOPICS[topic][0]
+        for m in data.messages[topic]:
+            assert _as_sdk(name.removeprefix("foxglove."), m).encode()
+    text = data.messages["/scene/robot"][-1]["entities"][0]["texts"][0]["text"]
+    assert text == "v_max 0.10 m/s mpc (risk)"
+
+
 def test_mcap_of_a_live_run_has_the_operator_topics_and_schema_names(tmp_path):
     f = tmp_path / "live.mcap"
     rec = RunRecorder(McapRecorder(f, META, live=LiveOptions(port=0, speed=0)))
@@ -339,6 +397,24 @@ def test_the_cli_names_a_port_in_use(tmp_path, capsys):
                    "--out", str(tmp_path), "--no-progress"])
     assert rc == 2
     assert f"--port {port}" in capsys.readouterr().err
+
+
+def test_cli_route_run_live_prints_the_url_and_records_the_operator_topics(tmp_path, capsys):
+    """The route task through the CLI: --live --port 0 prints the ws:// URL on stderr; the
+    log holds the operator topics a route run has, under their schema names."""
+    from tacplan.cli import main
+
+    rc = main(["run", "--live", "--port", "0", "--live-speed", "0", "--out", str(tmp_path),
+               "--no-progress", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert re.search(r"live view: ws://127\.0\.0\.1:\d+ ", cap.err)
+    log = read_log(json.loads(cap.out)["log"])
+    for topic in ("/scene/robot", "/pose", "/occupancy"):
+        assert log.schemas[topic] == OPERATOR_TOPICS[topic][0], topic
+    assert ("/scene/contacts" in log.schemas) == (log.count("/contacts") > 0)
+    assert "/scene/frontiers" not in log.schemas  # frontiers are the explore task's
+    assert log.count("/occupancy") == log.count("/memory")
 
 
 @pytest.mark.parametrize("bad", [LiveOptions(port=70000), LiveOptions(speed=-1.0),
