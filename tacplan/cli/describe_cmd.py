@@ -95,6 +95,9 @@ def _describe(args: argparse.Namespace) -> int:
         rows.append((f"vs {c.course}", f"agreement {agree} of known cells, obstacles found "
                                        f"{found}, {len(c.false_obstacles)} false; final "
                                        f"odometry error {err} (not corrected)"))
+        if c.drift_free is not None and c.drift_free["agreement"] is not None:
+            rows.append(("without drift", f"agreement {100 * c.drift_free['agreement']:.1f} % "
+                                          "(the same touches at the true poses)"))
     else:
         rows.append(("truth", note))
     rows.append(("wrote", f"{out}/describe.{args.format} (+ describe.json, figures, map.npz, "

@@ -67,12 +67,16 @@ edge touches, so a wall lying on a cell boundary occupies both cells beside it).
   precision. ``occupied_within_tol`` is the share of learned-occupied cells within
   ``found_tol_m`` of true geometry (a diagnostic: a contact located a cell off the wall is a
   disagreement in the cell-wise table).
+- **drift-free** (logs with ``/true_pose``): the same measures on the map rebuilt from the
+  same tactile samples at the true poses (:func:`replay_at_true_poses`) — what separates
+  odometry drift from the occupancy model's own errors.
 
 All functions are pure: they read arrays and return frozen values; nothing here draws.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -234,6 +238,9 @@ class Comparison:
     recall: dict[str, float | None]
     precision: dict[str, float | None]
     occupied_within_tol: float | None
+    #: The same measures on the map rebuilt at the true poses (drift-free), when known:
+    #: ``agreement``, ``recall``, ``precision``, ``known`` cells.
+    drift_free: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -317,6 +324,8 @@ class DescribeInput:
     course_name: str | None = None
     config: Config | None = None
     egress_reached: bool | None = None
+    #: The map the same touches give at the *true* poses (simulation logs), else None.
+    true_pose_map: ContactMap | None = None
 
 
 def _kind_of(path: Path) -> str:
@@ -359,9 +368,35 @@ def load_input(path: str | Path) -> DescribeInput:
     extra = dict(meta.extra) if meta is not None else {}
     extra.update({"source_log": str(p), "seed": meta.seed if meta else None})
     cmap = contact_map_from_world(world, extra)
+    true_world = replay_at_true_poses(log)
     return DescribeInput(str(p), "log", cmap, log.poses("/odom"), log.poses("/true_pose"),
                          tuple(log.messages.get("/rays", ())), extra.get("course"),
-                         log_config(log), _egress_reached(log))
+                         log_config(log), _egress_reached(log),
+                         None if true_world is None else
+                         contact_map_from_world(true_world, extra))
+
+
+def replay_at_true_poses(log: LogData):
+    """The world model rebuilt from the log's tactile samples placed at ``/true_pose``
+    instead of ``/odom`` (same ticks, same config and grid): what the robot would have
+    learned without odometry drift, in the course frame. None unless every ``/odom``
+    tick has its ``/true_pose`` at the same time (simulation logs)."""
+    from tacplan.experiments.replay import log_config, log_geometry, ticks
+    from tacplan.maps.world import WorldModel
+    from tacplan.types import Pose2
+
+    truth = log.messages.get("/true_pose", [])
+    if not truth or len(truth) != log.count("/odom"):
+        return None
+    config = log_config(log)
+    world = WorldModel(config, log_geometry(log, config))
+    for m, (_, t, batch) in zip(truth, ticks(log), strict=True):
+        if abs(m["t_s"] - t) > 1e-9:
+            return None
+        world.update(Pose2(m["x_m"], m["y_m"], m["yaw_rad"]), batch)
+        if not batch:
+            world.advance(t)
+    return world
 
 
 def _egress_reached(log: LogData) -> bool | None:
@@ -835,6 +870,16 @@ def describe(inp: DescribeInput, course: Course | None = None,
         truth = true_occupancy(course, g, tf)
         comparison = compare_with_course(cmap, course, labels, odom, inp.true_pose, params,
                                          truth)
+        tm = inp.true_pose_map
+        if tm is not None and tm.geometry == g:
+            # drift-free: the true-pose map lives in the course frame already
+            _, tl = find_obstacles(tm.state(), g, params.min_obstacle_cells)
+            ct = compare_with_course(tm, course, tl, np.zeros((0, 4)), np.zeros((0, 4)),
+                                     params, truth if _is_identity(tf) else None)
+            comparison = dataclasses.replace(comparison, drift_free={
+                "agreement": ct.agreement, "recall": ct.recall, "precision": ct.precision,
+                "known": sum(v for row in ct.confusion.values() for v in row.values()),
+                "found_fraction": ct.found_fraction})
     return Description(
         source=inp.source, course=None if course is None else course.name,
         resolution_m=g.resolution_m, cells=counts,
@@ -970,6 +1015,14 @@ def page_blocks(desc: Description, figures: dict[str, str]) -> list[tuple]:
                     ""]]))
         b.append(("p", f"Learned occupied cells within {c.tolerance_m:g} m of true geometry: "
                        f"{_pct(c.occupied_within_tol)}."))
+        if c.drift_free is not None:
+            df = c.drift_free
+            b.append(("p", "Without odometry drift (the same touches placed at the true "
+                           f"poses, {df['known']} known cells): agreement "
+                           f"{_pct(df['agreement'])}, occupied recall "
+                           f"{_pct(df['recall']['occupied'])} and precision "
+                           f"{_pct(df['precision']['occupied'])} — the difference from the "
+                           "table above is what drift costs."))
         n_found = sum(o.found for o in c.true_obstacles)
         b.append(("p", f"True obstacles found (an occupied cell within {c.tolerance_m:g} m): "
                        f"{n_found} of {len(c.true_obstacles)} ({_pct(c.found_fraction)}); of "

@@ -343,3 +343,33 @@ def test_description_agrees_with_the_true_course_on_90_percent_of_known_cells(
     assert c.agreement >= 0.90
     assert c.final_error_m is not None and c.final_error_m < 0.5
     assert c.transform == pytest.approx((0.0, 0.0, 0.0))
+
+
+
+def test_without_drift_the_true_pose_map_is_the_learned_map(tmp_path):
+    """A log whose ``/true_pose`` is its ``/odom`` (no drift): the drift-free comparison
+    must equal the ordinary one exactly; the real log's differs where odometry drifted."""
+    from tacplan.logs import McapRecorder, read_log
+
+    real = _explore_log(tmp_path, "maze-deadend", 1, 6.0)
+    log = read_log(real)
+    p = tmp_path / "no-drift.mcap"
+    rec = McapRecorder(p, log.meta())
+    for topic, msgs in log.messages.items():
+        if topic == "/true_pose":
+            continue
+        for m in msgs:
+            rec.record(topic, m.get("t_s", 0.0), m)
+    for m in log.messages["/odom"]:
+        rec.record("/true_pose", m["t_s"], {"t_s": m["t_s"], "x_m": m["x_m"],
+                                            "y_m": m["y_m"], "yaw_rad": m["yaw_rad"]})
+    rec.close()
+    crs, _ = resolve_course("maze-deadend", None)
+    c = describe(load_input(p), crs).comparison
+    assert c.drift_free is not None
+    assert c.drift_free["agreement"] == c.agreement
+    assert c.drift_free["recall"] == c.recall and c.drift_free["precision"] == c.precision
+    inp = load_input(real)
+    assert not np.array_equal(inp.odom[:, 1:3], inp.true_pose[:, 1:3])
+    assert inp.true_pose_map is not None
+    assert not np.array_equal(inp.true_pose_map.logodds, inp.cmap.logodds)
