@@ -73,6 +73,19 @@ MOTOR_ESTOP_HOLD_S = 5.0
 """How long one MOTOR_ESTOP keeps the VESC released; re-sent at half this while e-stopped."""
 
 
+STATUS_PERIOD_WINDOW = 256
+"""STATUS frames over which the ESP32's sending period is estimated (≈ 6 s at 40 Hz). The
+odometry integrates each STATUS velocity over that period, not over the host's arrival gap:
+the ESP32 sends at a fixed rate (``STATUS_PERIOD_MS`` in its sketch), so every frame stands
+for one period, while arrival gaps carry the host's and the link's jitter (a burst after a
+stall gave one frame the whole gap and the rest none: a 0.3 m drift in 45 s in SIL at load
+7, against 0.04 m for the simulator's own odometry). Lost frames lengthen the estimate, so
+the total time stays covered."""
+
+STATUS_PERIOD_MIN_FRAMES = 16
+"""Below this many STATUS frames the arrival gap is used."""
+
+
 TACTILE_SERVICE_UUID = "7ac7a100-0001-4c3e-9b1d-7ac7e1e7e000"
 """The Nano's tactile GATT service (the sketch must use the same UUIDs)."""
 
@@ -201,6 +214,7 @@ class Eleven:
         self._v_meas = 0.0
         self._w_meas = 0.0
         self._status_t: float | None = None
+        self._status_arrivals: deque[float] = deque(maxlen=STATUS_PERIOD_WINDOW)
         self._status_count = 0
         self._v_cmd = 0.0
         self._w_cmd = 0.0
@@ -286,8 +300,13 @@ class Eleven:
         if isinstance(msg, cc.Status):
             if not all(math.isfinite(v) for v in (msg.v_mps, msg.omega_radps, msg.battery_v)):
                 return  # the codec already rejects these: a second fence
+            arr = self._status_arrivals
+            arr.append(now)
             if self._status_t is not None:
-                dt = min(now - self._status_t, self.wiring.esp32.status_timeout_s)
+                dt = now - self._status_t
+                if len(arr) >= STATUS_PERIOD_MIN_FRAMES:
+                    dt = (arr[-1] - arr[0]) / (len(arr) - 1)  # see STATUS_PERIOD_WINDOW
+                dt = min(dt, self.wiring.esp32.status_timeout_s)
                 mid = self._odom.yaw_rad + msg.omega_radps * dt / 2.0
                 self._odom = Pose2(self._odom.x_m + msg.v_mps * dt * math.cos(mid),
                                    self._odom.y_m + msg.v_mps * dt * math.sin(mid),
