@@ -206,7 +206,11 @@ def validity_figure(pv: Sequence[stats.PredictiveValidity], df: pd.DataFrame) ->
     ax.set_ylabel("true-positive rate (success)")
     ax.set_title("ROC, all tiers", fontsize=10)
     ax.set_aspect("equal")
-    ax.legend(fontsize=7, loc="lower right")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="lower right")
+    else:
+        ax.text(0.5, 0.6, "no ROC: every trial\nsucceeded or every one failed",
+                ha="center", fontsize=8, transform=ax.transAxes)
     width = 0.8 / max(1, len(preds))
     for ax, attr, ylabel in ((axes[1], "auc", "ROC AUC vs success"),
                              (axes[2], "r2", "R² vs traversal time (successes)")):

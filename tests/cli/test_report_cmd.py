@@ -157,3 +157,15 @@ def test_bad_format_and_out_that_is_a_file(tmp_path, capsys):
     code, out, _ = run(capsys, "report", str(d), "--out", str(f))
     assert code == 2 and "exists and is not a folder" in out
     assert f.read_text() == "x"
+
+
+def test_all_successful_trials_still_draw_figure_10_and_say_why_no_auc(tmp_path, capsys):
+    import warnings
+
+    d = results_dir(tmp_path, fixture_rows().assign(success=True))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # e.g. matplotlib's empty-legend warning
+        code, _, _ = run(capsys, "report", str(d))
+    assert code == 0
+    check_pngs(d / "report", ["fig10"])
+    assert "AUC needs successes and failures" in (d / "report" / "report.md").read_text()
