@@ -33,7 +33,7 @@ import html
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -311,7 +311,10 @@ def validity_table(res: Results) -> Table | None:
                  ("", "", "d", "d", ".3f", "d", ".3f", ""), rows,
                  "AUC of the predictor (oriented so larger = more traversable) against "
                  "success, ½ = chance; R² of traversal time on the predictor over the "
-                 "successful trials")
+                 "successful trials. Caveat: the early window is 25 % of each trial's own "
+                 "duration, so every early predictor carries the trial's length, and the "
+                 "two baselines are divided by that window: their R² against time is partly "
+                 "by construction")
 
 
 def mean_ci(v: np.ndarray) -> tuple[float, float, float]:
@@ -651,7 +654,3 @@ def with_figures(rep: Report, figures: Sequence[str]) -> Report:
     return Report(rep.title, rep.header, rep.tables, rep.analysis, rep.speed_note,
                   rep.validity_note, tuple(figures))
 
-
-def table_dicts(rep: Report) -> dict[str, Any]:
-    """The tables as JSON-ready dicts (for machine readers and tests)."""
-    return {k: asdict(t) for k, t in rep.tables.items()}
