@@ -181,18 +181,21 @@ def _order_key(by: str, v: str) -> tuple[int, str]:
 
 def disagreement_table(df: pd.DataFrame, by: Sequence[str], key: str, title: str) -> Table:
     """Command disagreement by ``by`` (``("algorithm", "lighting")``, ``("algorithm",)`` or
-    ``("lighting",)``): Count, Mean, Median, Std, Min, Max, sorted by Mean (ties by label)."""
+    ``("lighting",)``): Count, Mean, Median, Std, Min, Max, sorted by Mean (ties: algorithms
+    and tiers in their usual order)."""
     d = _ok(df, "command_disagreement")
-    rows = []
+    keyed = []
     for gkey, g in d.groupby(list(by), sort=True):
         keys = gkey if isinstance(gkey, tuple) else (gkey,)
         v = g["command_disagreement"].to_numpy(np.float64)
         labels = tuple(alg_label(k) if b == "algorithm" else light_label(k)
                        for b, k in zip(by, keys, strict=True))
-        rows.append((*labels, int(v.size), float(v.mean()), float(np.median(v)),
-                     float(v.std(ddof=1)) if v.size > 1 else math.nan, float(v.min()),
-                     float(v.max())))
-    rows.sort(key=lambda r: (r[len(by) + 1], r[:len(by)]))
+        order = tuple(_order_key(b, k) for b, k in zip(by, keys, strict=True))
+        keyed.append(((float(v.mean()), order),
+                      (*labels, int(v.size), float(v.mean()), float(np.median(v)),
+                       float(v.std(ddof=1)) if v.size > 1 else math.nan, float(v.min()),
+                       float(v.max()))))
+    rows = [r for _, r in sorted(keyed, key=lambda kr: kr[0])]
     heads = tuple({"algorithm": "Alg", "lighting": "Light"}[b] for b in by)
     return Table(key, title, (*heads, "Count", "Mean", "Median", "Std", "Min", "Max"),
                  (*([""] * len(by)), "d", ".3f", ".3f", ".3f", ".3f", ".3f"), tuple(rows),

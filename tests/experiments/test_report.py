@@ -363,3 +363,12 @@ def test_parquet_rows_when_no_csv(tmp_path):
     assert rep.tables["table4"].rows == R.build_report(
         R.load_results(results_dir(tmp_path, name="b"))).tables["table4"].rows
     assert json.loads((d / "campaign.json").read_text())["design"] == "fixture"
+
+
+def test_equal_means_keep_the_usual_order():
+    df = pd.DataFrame({"algorithm": ["m3", "m1"] * 3, "status": "ok",
+                       "lighting": ["dark", "dark", "indoor", "indoor", "outdoor", "outdoor"],
+                       "command_disagreement": 0.25})
+    t = R.disagreement_table(df, ("algorithm", "lighting"), "t3", "")
+    assert [r[:2] for r in t.rows] == [("M1", "Indoor"), ("M1", "Outdoor"), ("M1", "Dark"),
+                                       ("M3", "Indoor"), ("M3", "Outdoor"), ("M3", "Dark")]
