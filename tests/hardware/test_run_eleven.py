@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -126,7 +127,8 @@ def test_a_link_cut_ends_the_run_with_a_fault_and_the_robot_stopped(endpoint, tm
     assert data.messages["/events"][-1]["kind"] == "stopped"
 
 
-def test_sigint_takes_the_estop_path_and_finishes_the_log(endpoint, tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_takes_the_estop_path_and_finishes_the_log(endpoint, tmp_path, signum):
     ep, wiring = endpoint
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -142,7 +144,7 @@ def test_sigint_takes_the_estop_path_and_finishes_the_log(endpoint, tmp_path):
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=15)
     finally:
         if proc.poll() is None:
@@ -152,6 +154,7 @@ def test_sigint_takes_the_estop_path_and_finishes_the_log(endpoint, tmp_path):
     summary = json.loads(stdout)
     assert summary["end"] == "interrupted" and not summary["success"]
     assert summary["faults"].get("interrupted") == 1 and summary["faults"].get("estop") == 1
+    assert data_fault_detail(summary["log"], "interrupted") == signal.Signals(signum).name
     assert ep.estopped and ep.body_command == (0.0, 0.0)  # ESTOP frame, zero body command
     assert ep.last_received == (0.0, 0.0)
     assert ep._vesc_estop_until > time.monotonic() - 1.0  # MOTOR_ESTOP reached the VESC
@@ -165,6 +168,10 @@ def test_the_example_wiring_matches_the_endpoints_defaults():
     assert w.esp32.link.address == "127.0.0.1:47010"  # `tacplan sim-endpoint` defaults
     assert w.tactile.link.address == "127.0.0.1:47011"  # PORT + 1
     assert w.vesc.link.port == "/tmp/tacplan-sil-vesc"
+
+
+def data_fault_detail(path: str, kind: str) -> str:
+    return next(f["detail"] for f in read_log(path).messages["/faults"] if f["kind"] == kind)
 
 
 class _Truthless:
@@ -225,6 +232,25 @@ def test_a_latched_driver_fault_ends_the_run_stopped_and_scored_on_odometry():
     d = float(np.sum(np.hypot(*np.diff(res.odom_xy[:, 1:], axis=0).T)))
     assert res.metrics.distance_m == pytest.approx(d, rel=0.02) and d > 0.3
     assert res.summary()["body_collisions"] is None
+
+
+class _Crashing(_Truthless):
+    def read_samples(self):
+        if self.sim.state().t_s >= 2.0:
+            raise RuntimeError("the sensor driver crashed")
+        return super().read_samples()
+
+
+def test_a_crash_propagates_with_the_robot_stopped_and_the_log_finished(tmp_path):
+    robot = _Crashing(fault_at_s=math.inf)
+    log = tmp_path / "crash.mcap"
+    with pytest.raises(RuntimeError, match="crashed"):
+        run_robot(RobotRunSpec(time_limit_s=30.0, log_path=log), DEFAULT, robot,
+                  handle_signals=False)
+    assert robot.closed == 1 and robot.sent[-1] == Command.stop()
+    assert log_info(log).finished
+    data = read_log(log, allow_unfinished=False)
+    assert data.count("/tick") > 100 and data.messages["/events"][-1]["kind"] == "stopped"
 
 
 def test_cli_errors_name_the_option(tmp_path, capsys):
