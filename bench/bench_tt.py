@@ -130,7 +130,7 @@ def traces(args) -> None:
                 print(f"{course} {args.policy} seed {seed}: {res.end} at {res.sim_time_s:.1f} s"
                       f", tt_early {m.tt_early_m:.3f} m, tt_final {m.tt_final_m:.3f} m")
                 qs = np.arange(0.0, t[-1] + 1e-9, args.every)
-                idx = np.minimum(np.searchsorted(t, qs, side="right") - 1, len(t) - 1)
+                idx = np.clip(np.searchsorted(t, qs, side="right") - 1, 0, len(t) - 1)
                 print("   t_s   " + " ".join(f"{t[i]:6.1f}" for i in idx))
                 print("   T_s   " + " ".join(f"{cur[i]:6.3f}" for i in idx))
                 print("   bound " + " ".join(f"{lo[i]:6.3f}" for i in idx))

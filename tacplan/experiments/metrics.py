@@ -677,7 +677,14 @@ class RouteTT:
     bound is finite early: a trial that advances at a usual pace has confirmed a connected
     corridor to it well within its first quarter, and how wide that corridor is measures
     both the space and how well the robot has probed it; a trial that has not (blocked,
-    stuck, or slow) has ``T̲ = −inf`` at 25 %, the lowest score.
+    stuck, or slow) has ``T̲ = −inf`` at 25 %, the lowest score. (The farthest confirmed
+    cell is a poor end for another reason: it lies on the edge of the confirmed region, so
+    its own clearance is about one cell and ``T_s ≈ h − w/2`` whatever the space.)
+
+    The lower-bound argument holds as far as the map is right: odometry drift and the
+    swept triangle (a chord between two contact-free tip positions, which can cut a corner
+    the tip never touched) can mark a truly occupied cell free. The tests build worlds whose
+    touches are exact and check ``T̲_t ≤`` the true-map TT there.
 
     **Cost.** :meth:`update` recomputes only when the world's :attr:`version` changed since
     the last computation and at most ``[metrics] tt_rate_hz`` times per second of sim time
@@ -747,16 +754,19 @@ def auc(scores: Any, outcomes: Any) -> float:
     """Area under the ROC curve of ``scores`` predicting binary ``outcomes``.
 
     ``AUC = (1/(n₊ n₋)) Σ_{i∈+} Σ_{j∈−} [1{s_i > s_j} + ½·1{s_i = s_j}]`` (Mann–Whitney).
-    Raises ValueError without both classes or on mismatched lengths."""
+    Scores may be ``±inf`` (a TT bound that never reached its goal is ``-inf``; two of them
+    tie). Raises ValueError without both classes, on mismatched lengths or a NaN score."""
     s = _f64(scores)
     y = np.asarray(outcomes, dtype=bool).ravel()
     if len(s) != len(y):
         raise ValueError(f"auc: {len(s)} scores but {len(y)} outcomes")
+    if np.isnan(s).any():
+        raise ValueError("auc: a score is NaN")
     pos, neg = s[y], s[~y]
     if pos.size == 0 or neg.size == 0:
         raise ValueError("auc: needs at least one positive and one negative outcome")
-    diff = pos[:, None] - neg[None, :]
-    return float((np.count_nonzero(diff > 0) + 0.5 * np.count_nonzero(diff == 0))
+    a, b = pos[:, None], neg[None, :]  # compared, not subtracted: -inf ties -inf
+    return float((np.count_nonzero(a > b) + 0.5 * np.count_nonzero(a == b))
                  / (pos.size * neg.size))
 
 

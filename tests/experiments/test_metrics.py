@@ -312,6 +312,11 @@ def test_auc_and_r_squared():
     assert auc([1.0, 0.0], [True, False]) == 1.0
     with pytest.raises(ValueError):
         auc([0.1, 0.2], [1, 1])
+    inf = math.inf  # an unreached TT bound: two of them tie, and it ranks below any value
+    assert auc([-inf, 0.1, -inf], [1, 1, 0]) == 0.75
+    assert auc([-inf, inf], [0, 1]) == 1.0
+    with pytest.raises(ValueError, match="NaN"):
+        auc([math.nan, 0.1], [1, 0])
     assert r_squared([0, 1, 2, 3], [1, 3, 5, 7]) == pytest.approx(1.0)
     assert r_squared([0, 1, 2, 3], [0, 1, 0, 1]) == pytest.approx(0.2)
     with pytest.raises(ValueError):
