@@ -26,7 +26,9 @@ corrected):
   axis-aligned corridor whose occupied rows are ``k`` cells apart, exactly ``(k−1)·r``).
   Medial cells (the min ``w`` of their pairs) with ``w < narrow_width_m`` are grouped into
   8-connected passages; each reports its narrowest point (the local minimum of the width
-  along it: location, width) and its length along the axis (cells × r). ``narrow_width_m``
+  along it: location, width) and its length (the extent of its medial cells along their
+  principal axis, plus one cell); passages shorter than ``min_passage_m`` (0.1 m) are dropped — they
+  are the corners between the touched fragments of walls, not passages. ``narrow_width_m``
   defaults to 1.2 m, the confined-area lateral clearance class of ASTM E2801 (classes 2.4,
   1.2, 0.6 m); widths below ``tight_width_m`` = 0.6 m are marked *tight*.
 - **Shortest path** from the entry (the first odometry pose) to the egress (the course's
@@ -112,6 +114,7 @@ class DescribeParams:
     min_obstacle_cells: int = 2
     narrow_width_m: float = 1.2
     tight_width_m: float = 0.6
+    min_passage_m: float = 0.1
     opposite_cos: float = -0.5
     inflation_m: float = 0.14
     found_tol_m: float = 0.10
@@ -123,6 +126,7 @@ class DescribeParams:
         checks = (("min_obstacle_cells", self.min_obstacle_cells >= 1),
                   ("narrow_width_m", self.narrow_width_m > 0),
                   ("tight_width_m", 0 < self.tight_width_m <= self.narrow_width_m),
+                  ("min_passage_m", self.min_passage_m >= 0),
                   ("opposite_cos", -1.0 <= self.opposite_cos < 1.0),
                   ("inflation_m", self.inflation_m >= 0),
                   ("found_tol_m", self.found_tol_m >= 0), ("reach_m", self.reach_m >= 0),
@@ -489,6 +493,17 @@ def passage_widths(state: np.ndarray, resolution_m: float, opposite_cos: float =
     return width
 
 
+def _axis_length_m(ix: np.ndarray, iy: np.ndarray, resolution_m: float) -> float:
+    """Extent (m) of a set of cells along its principal axis, plus one cell."""
+    if len(ix) < 2:
+        return resolution_m
+    xy = np.column_stack([ix, iy]).astype(np.float64)
+    xy -= xy.mean(axis=0)
+    _, _, vt = np.linalg.svd(xy, full_matrices=False)
+    proj = xy @ vt[0]
+    return float((proj.max() - proj.min() + 1.0) * resolution_m)
+
+
 def find_passages(state: np.ndarray, geometry: GridGeometry, params: DescribeParams
                   ) -> tuple[tuple[Passage, ...], np.ndarray]:
     """The narrow passages (module docstring) and the medial width field (m, inf off it)."""
@@ -501,8 +516,9 @@ def find_passages(state: np.ndarray, geometry: GridGeometry, params: DescribePar
         w = width[iy, ix]
         j = int(np.argmin(w))
         x, y = geometry.cell_centre(ix[j], iy[j])
-        # a medial axis is two cells thick where the pairs straddle it: half the cells
-        length = max(1.0, len(ix) / 2.0) * geometry.resolution_m
+        length = _axis_length_m(ix, iy, geometry.resolution_m)
+        if length < params.min_passage_m - 1e-9:
+            continue
         out.append(Passage(len(out) + 1, float(x), float(y), float(w[j]), float(length),
                            bool(w[j] < params.tight_width_m)))
     return tuple(sorted(out, key=lambda p: p.width_m)), width
@@ -950,8 +966,9 @@ def page_blocks(desc: Description, figures: dict[str, str]) -> list[tuple]:
                     ", ".join(f"{v:.2f}" for v in o.bbox_m)] for o in desc.obstacles]))
     b.append(("h", 2, "Narrow passages"))
     b.append(("p", f"Free gaps between obstacles on opposite sides narrower than "
-                   f"{p.narrow_width_m:g} m (tight: below {p.tight_width_m:g} m), at their "
-                   "narrowest point; measured only where both sides were touched."))
+                   f"{p.narrow_width_m:g} m (tight: below {p.tight_width_m:g} m) and at least "
+                   f"{p.min_passage_m:g} m long, at their narrowest point; measured only "
+                   "where both sides were touched."))
     if desc.passages:
         b.append(("table", ["id", "x, y", "width m", "length m", "tight"],
                   [[str(q.id), f"{q.x_m:.2f}, {q.y_m:.2f}", f"{q.width_m:.3f}",

@@ -3,6 +3,7 @@ independent oracles, and the ≥ 90 % agreement on real simulated runs."""
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 from collections import deque
@@ -114,6 +115,7 @@ def test_corridor_width_is_its_free_gap(k, axis):
     ps, _ = find_passages(s, g, params)
     assert len(ps) == 1
     assert ps[0].width_m == pytest.approx((k - 1) * R)
+    assert ps[0].length_m == pytest.approx(40 * R)  # the whole corridor
     assert ps[0].tight == ((k - 1) * R < 0.3)
     mid = (2 + 0.5 * k + 0.5) * R  # centre line of the corridor
     assert (ps[0].y_m if axis == 0 else ps[0].x_m) == pytest.approx(mid, abs=R)
@@ -129,6 +131,20 @@ def test_a_pinch_is_the_narrowest_point():
     best = min(ps, key=lambda p: p.width_m)
     assert best.width_m == pytest.approx(7 * R)
     assert 30 * R <= best.x_m <= 34 * R
+
+
+def test_passages_shorter_than_the_minimum_are_dropped():
+    r = 0.01
+    s = np.full((60, 40), FREE, dtype=np.int8)
+    s[5, 20] = OCCUPIED   # two one-cell stubs facing each other across 45 free cells
+    s[51, 20] = OCCUPIED
+    g = GridGeometry(r, 0.0, 0.0, 40, 60)
+    # the bisector between the stubs widens sideways: below 0.455 m only ±3 cells from it
+    p = DescribeParams(narrow_width_m=0.455, tight_width_m=0.3)
+    assert find_passages(s, g, p)[0] == ()
+    ps, _ = find_passages(s, g, dataclasses.replace(p, min_passage_m=0.0))
+    assert len(ps) == 1 and ps[0].width_m == pytest.approx(45 * r)
+    assert ps[0].length_m == pytest.approx(0.07)
 
 
 def test_one_sided_walls_and_wide_rooms_are_not_passages():
