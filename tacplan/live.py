@@ -334,8 +334,9 @@ def occupancy_grid(t_s: float, geometry: Any, probability: np.ndarray) -> dict[s
 
 class OperatorView:
     """Writes the operator topics through ``record(topic, t_s, payload)`` (a
-    :class:`tacplan.logs.Recorder`'s), rate-limited: the robot scene and pose at most once
-    per ``period_s`` (:meth:`due`), contacts buffered and flushed with them, a new path at
+    :class:`tacplan.logs.Recorder`'s), rate-limited: the robot scene and pose on a fixed
+    schedule every ``period_s`` (:meth:`due`; the first tick at or after each due time),
+    contacts buffered and flushed with them, a new path at
     once and again with each grid. ``period_s < 0`` disables every operator topic (each
     method is then a no-op)."""
 
@@ -344,14 +345,14 @@ class OperatorView:
         self._record = record
         self.period_s = period_s
         self.enabled = period_s >= 0
-        self._last_s = -math.inf
+        self._next_s = -math.inf  # the robot scene's next due time (s)
         self._pending: list[Contact] = []
         self._batches = 0
         self._path: np.ndarray | None = None
 
     def due(self, t_s: float) -> bool:
         """Whether :meth:`robot` would publish at ``t_s``."""
-        return self.enabled and t_s - self._last_s >= self.period_s
+        return self.enabled and t_s >= self._next_s
 
     def contacts(self, contacts: Iterable[Contact]) -> None:
         """Buffer new contacts for the next :meth:`robot`."""
@@ -365,7 +366,9 @@ class OperatorView:
         returns whether it did."""
         if not self.due(t_s):
             return False
-        self._last_s = t_s
+        # a fixed schedule (10 Hz stays 10 Hz on an 83 Hz tick), re-based after a gap
+        self._next_s = self._next_s + self.period_s if t_s - self._next_s < self.period_s \
+            else t_s + self.period_s
         self._record("/scene/robot", t_s, robot_scene(t_s, pose, length_m, width_m,
                                                       mount_xy, tip_xy, body_contact, limit))
         self._record("/pose", t_s, pose_in_frame(t_s, pose))

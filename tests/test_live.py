@@ -35,7 +35,7 @@ from tacplan.config import load_config
 from tacplan.errors import InputError
 from tacplan.experiments.explore import ExploreSpecIn, run_explore
 from tacplan.experiments.trial import TrialSpecIn
-from tacplan.live import SCENE_TOPICS, LiveOptions, Pacer
+from tacplan.live import SCENE_TOPICS, LiveOptions, OperatorView, Pacer
 from tacplan.logs import (
     OPERATOR_TOPICS,
     TOPICS,
@@ -262,7 +262,7 @@ META = RunMeta(seed=3)
 
 def _drive(rec: RunRecorder) -> None:
     op = rec.operator
-    for i in range(28):  # the last robot scene (tick 27) flushes every contact
+    for i in range(26):  # the last robot scene (tick 25) flushes every contact
         t = i / 83.0
         pose = Pose2(0.01 * i, 0.0, 0.02 * i)
         c = Contact(t, 0.3, 0.1, 0.3, 0.1, 0.3, 8.0, 0.1, 0.2)
@@ -296,11 +296,11 @@ def test_memory_recorder_alone_serves_live_and_keeps_the_operator_topics():
         schema = (TOPICS | OPERATOR_TOPICS)[topic][1]
         for m in msgs:
             jsonschema.validate(m, schema)
-    # scene and pose at most every 0.1 s of run time: ticks 0, 9, 18, 27 of 1/83 s
+    # scene and pose due every 0.1 s of run time: ticks 0, 9, 17, 25 of 1/83 s
     assert data.count("/pose") == data.count("/scene/robot") == 4
     # every contact drawn once, in the batches flushed with the robot scene
     drawn = sum(len(m["entities"][0]["spheres"]) for m in data.messages["/scene/contacts"])
-    assert drawn == data.count("/contacts") == 28
+    assert drawn == data.count("/contacts") == 26
     # the path comes with each later grid again (a late joiner still sees it)
     assert data.count("/global_path") == 1 + 2
 
@@ -360,6 +360,23 @@ def test_operator_payloads_are_the_sdk_messages_of_their_schema_name():
             assert _as_sdk(name.removeprefix("foxglove."), m).encode()
     text = data.messages["/scene/robot"][-1]["entities"][0]["texts"][0]["text"]
     assert text == "v_max 0.10 m/s mpc (risk)"
+
+
+@given(tick_hz=st.floats(25.0, 200.0), period_s=st.floats(0.05, 0.09),
+       seconds=st.floats(0.5, 5.0))
+def test_the_scene_keeps_its_rate_on_any_tick(tick_hz, period_s, seconds):
+    """Published at the first tick at or after each multiple of the period (ticks closer
+    than the period): ⌊t_last/period⌋ + 1 scenes, each within one tick of its due time."""
+    got: list[float] = []
+    op = OperatorView(lambda topic, t, m: got.append(t) if topic == "/pose" else None,
+                      period_s)
+    n = int(seconds * tick_hz)
+    for i in range(n + 1):
+        op.robot(i / tick_hz, Pose2(0.0, 0.0, 0.0), 0.5, 0.3, (0.1, 0.0), (0.4, 0.0))
+    t_last = n / tick_hz
+    assert abs(len(got) - (math.floor(t_last / period_s) + 1)) <= 1  # float ties at k·period
+    for k, t in enumerate(got):
+        assert k * period_s - 1e-9 <= t < k * period_s + 1.0 / tick_hz + 1e-9
 
 
 def test_mcap_of_a_live_run_has_the_operator_topics_and_schema_names(tmp_path):
