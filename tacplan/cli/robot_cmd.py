@@ -31,7 +31,7 @@ def _ms(x: float | None, nd: int = 2) -> str:
 
 def run_on_robot(args: argparse.Namespace) -> int:
     """The ``tacplan run`` handler for ``--robot eleven``; 130 when interrupted, else 0."""
-    from tacplan.cli.run_cmd import _fresh_outputs, _latency, _progress_bar
+    from tacplan.cli.run_cmd import _fresh_outputs, _latency, _live, _progress_bar
 
     if args.task != "route":
         raise InputError(f"--task {args.task}: only the route task runs on --robot "
@@ -48,7 +48,7 @@ def run_on_robot(args: argparse.Namespace) -> int:
     stem = f"{name}-{policy}-{args.robot}"
     spec = RobotRunSpec(course=args.course, policy=policy, gate=args.gate, laps=args.laps,
                         time_limit_s=args.time_limit, log_path=out / f"{stem}.mcap",
-                        robot=args.robot)
+                        robot=args.robot, live=_live(args))
     spec.check()
     _fresh_outputs(out, stem)
     bar = _progress_bar(not args.no_progress and sys.stderr.isatty())

@@ -34,7 +34,9 @@ stopped until someone resets it; ``end`` is the fault's name), ``transport_error
 raised), or ``interrupted`` (SIGINT / SIGTERM while :func:`run_robot` runs in the main
 thread: the handler only asks the driver for an e-stop, the loop then records the fault,
 sends a stop — the driver's e-stop path: zero body command, ESTOP frame, MOTOR_ESTOP — and
-ends). On every exit, an exception included, a stop command is sent, the robot is closed
+ends). With ``live`` the run is also served over the Foxglove WebSocket protocol
+(:mod:`tacplan.live`, the operator topics of ``docs/formats.md``), never paced: a robot runs
+in real time. On every exit, an exception included, a stop command is sent, the robot is closed
 (left stopped), the planner thread stopped and the log closed, so the MCAP file is finished
 and readable; a process killed outright leaves a file :func:`tacplan.logs.read_log` still
 reads up to its last chunk.
@@ -72,6 +74,7 @@ from tacplan.experiments.trial import (
     record_tick,
     trial_spec,
 )
+from tacplan.live import LiveOptions
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
@@ -115,10 +118,13 @@ class RobotRunSpec:
     stuck_window_s: float = 10.0
     stuck_distance_m: float = 0.05
     record: RecordOptions = field(default_factory=RecordOptions)
+    live: LiveOptions | None = None  # serve the run over Foxglove WebSocket (never paced)
 
     def check(self) -> None:
         """Raise InputError naming the field when a value is unusable."""
         algorithm(self.policy, self.gate)
+        if self.live is not None:
+            self.live.check()
         if self.laps < 1:
             raise InputError(f"--laps {self.laps}: must be >= 1")
         if self.time_limit_s is not None and not (math.isfinite(self.time_limit_s)
@@ -240,30 +246,36 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
     robot or the stack propagates after the robot is stopped and closed and the log
     finished.
     """
-    try:
+    stack = None
+    try:  # set-up: any failure leaves the robot stopped and closed
         spec.check()
         course = load_course(spec.course)
+        alg = algorithm(spec.policy, spec.gate)
+        start = robot.state()
+        cs = course.start
+        off = math.hypot(start.odom.x_m - cs.x_m, start.odom.y_m - cs.y_m)
+        if off > START_TOLERANCE_M:
+            log.warning("the odometry starts %.2f m from %s's start pose: the route will be "
+                        "offset by as much", off, course.name)
+        world, stack = course_world_and_stack(config, course, alg,
+                                              (start.odom.x_m, start.odom.y_m), "thread")
+        tracker = RouteTracker(course, start.odom.x_m, start.odom.y_m)
+        limit_s = (course.time_limit_s * spec.laps if spec.time_limit_s is None
+                   else spec.time_limit_s)
+        meta = RunMeta.create(config, None, course=course.name, policy=spec.policy,
+                              gate=alg.gate, planner=str(alg.planner), robot=spec.robot,
+                              laps=str(spec.laps), time_limit_s=f"{limit_s:g}",
+                              frame="odometry (= course frame at the start pose)")
+        live = None if spec.live is None else dataclasses.replace(spec.live, speed=0.0)
+        sink = McapRecorder(spec.log_path, meta, live=live) if spec.log_path is not None \
+            else MemoryRecorder(meta, live=live)
     except BaseException:
+        with contextlib.suppress(Exception):
+            robot.send(Command.stop())
         robot.close()
+        if stack is not None:
+            stack.close()
         raise
-    alg = algorithm(spec.policy, spec.gate)
-    start = robot.state()
-    cs = course.start
-    off = math.hypot(start.odom.x_m - cs.x_m, start.odom.y_m - cs.y_m)
-    if off > START_TOLERANCE_M:
-        log.warning("the odometry starts %.2f m from %s's start pose: the route will be "
-                    "offset by as much", off, course.name)
-    world, stack = course_world_and_stack(config, course, alg,
-                                          (start.odom.x_m, start.odom.y_m), "thread")
-    tracker = RouteTracker(course, start.odom.x_m, start.odom.y_m)
-    limit_s = (course.time_limit_s * spec.laps if spec.time_limit_s is None
-               else spec.time_limit_s)
-    meta = RunMeta.create(config, None, course=course.name, policy=spec.policy,
-                          gate=alg.gate, planner=str(alg.planner), robot=spec.robot,
-                          laps=str(spec.laps), time_limit_s=f"{limit_s:g}",
-                          frame="odometry (= course frame at the start pose)")
-    sink = McapRecorder(spec.log_path, meta) if spec.log_path is not None else \
-        MemoryRecorder(meta)
     rec = RunRecorder(sink, spec.record)
     supervised = hasattr(robot, "drain_events")
     stuck = StuckDetector(spec.stuck_window_s, spec.stuck_distance_m)

@@ -234,6 +234,18 @@ def test_a_latched_driver_fault_ends_the_run_stopped_and_scored_on_odometry():
     assert res.summary()["body_collisions"] is None
 
 
+def test_live_view_on_a_robot_is_served_and_never_paced():
+    from tacplan.live import LiveOptions
+
+    urls = []
+    robot = _Truthless(fault_at_s=3.0)
+    res = run_robot(RobotRunSpec(time_limit_s=30.0, live=LiveOptions(
+        port=0, speed=0.01, announce=urls.append)), DEFAULT, robot, handle_signals=False)
+    assert urls and urls[0].startswith("ws://127.0.0.1:")
+    assert res.end == "tactile_dropout"
+    assert res.wall_time_s < 30.0  # at speed 0.01 the 3 s of robot time would take 300 s
+
+
 class _Crashing(_Truthless):
     def read_samples(self):
         if self.sim.state().t_s >= 2.0:
