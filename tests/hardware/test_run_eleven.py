@@ -71,7 +71,7 @@ def test_layered_stack_runs_on_eleven_with_the_simulators_summary_and_topics(
     out = tmp_path / "out"
     rc = main(["run", "--robot", "eleven", "--config", str(wiring), "--policy",
                "layered-dstar", "--json", "--time-limit", "12", "--out", str(out),
-               "--no-progress"])
+               "--no-progress", "--png"])
     summary = json.loads(capsys.readouterr().out)
     assert rc == 0, summary
     assert _sim_json_keys() <= set(summary), _sim_json_keys() - set(summary)
@@ -98,6 +98,7 @@ def test_layered_stack_runs_on_eleven_with_the_simulators_summary_and_topics(
     assert saved["summary"] == summary and saved["run"]["robot"] == "eleven"
     assert Path(f"{stem}.wiring.toml").read_text() == wiring.read_text()
     assert Path(f"{stem}.config.toml").exists()
+    assert Path(summary["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_link_cut_ends_the_run_with_a_fault_and_the_robot_stopped(endpoint, tmp_path,
