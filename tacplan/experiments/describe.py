@@ -18,19 +18,21 @@ corrected):
   with its cell count, area (cells × cell area), centroid (mean of its cell centres) and
   bounding box (outer cell edges).
 - **Narrow passages**: ``c(x)`` is the distance from a cell centre to the nearest OCCUPIED
-  cell centre (``distance_transform_edt`` with the feature transform, so each cell also
-  knows *which* occupied cell is nearest). Two 4-adjacent FREE cells ``x, y`` straddle the
-  medial axis of free space when their nearest obstacles lie on opposite sides: the unit
-  vectors towards them have cosine below ``opposite_cos`` (−0.5: more than 120° apart). The
-  width there is ``w = c(x) + c(y)``: the free gap between the two obstacles' cells (for an
-  axis-aligned corridor whose occupied rows are ``k`` cells apart, exactly ``(k−1)·r``).
-  Medial cells (the min ``w`` of their pairs) with ``w < narrow_width_m`` are grouped into
-  8-connected passages; each reports its narrowest point (the local minimum of the width
-  along it: location, width) and its length (the extent of its medial cells along their
-  principal axis, plus one cell); passages shorter than ``min_passage_m`` (0.1 m) are dropped — they
-  are the corners between the touched fragments of walls, not passages. ``narrow_width_m``
-  defaults to 1.2 m, the confined-area lateral clearance class of ASTM E2801 (classes 2.4,
-  1.2, 0.6 m); widths below ``tight_width_m`` = 0.6 m are marked *tight*.
+  cell centre (every occupied cell, also those of components below the obstacle minimum: a
+  single contact on a post bounds a gap as well as a wall does; ``distance_transform_edt``
+  with the feature transform, so each cell also knows *which* occupied cell is nearest). Two
+  4-adjacent FREE cells ``x, y`` straddle the medial axis of free space when their nearest
+  obstacles lie on opposite sides: the unit vectors towards them have cosine below
+  ``opposite_cos`` (−0.5: more than 120° apart). The width there is ``w = c(x) + c(y)``: the
+  free gap between the two obstacles' cells (for an axis-aligned corridor whose occupied
+  rows are ``k`` cells apart, exactly ``(k−1)·r``). Medial cells (the min ``w`` of their
+  pairs) with ``w < narrow_width_m`` are grouped into 8-connected passages; each reports its
+  narrowest point (the local minimum of the width along it: location, width) and its length
+  (the extent of its medial cells along their principal axis, plus one cell); passages
+  shorter than ``min_passage_m`` (0.1 m) are dropped — they are the corners between the
+  touched fragments of walls, not passages. ``narrow_width_m`` defaults to 1.2 m, the
+  confined-area lateral clearance class of ASTM E2801 (classes 2.4, 1.2, 0.6 m); widths
+  below ``tight_width_m`` = 0.6 m are marked *tight*.
 - **Shortest path** from the entry (the first odometry pose) to the egress (the course's
   egress region, course frame → odometry frame by the start offset) when the run reached it
   (:func:`egress_reached`), or — when no egress is known, it was not reached, or none of it
