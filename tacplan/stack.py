@@ -32,6 +32,7 @@ import numpy as np
 
 from tacplan.config import Config
 from tacplan.errors import InputError
+from tacplan.local.body_guard import BodyGuard, GuardResult
 from tacplan.local.guidance import Guidance, PathGuide
 from tacplan.local.mpc_gate import GateInputs, GateResult, SpeedGate, make_gate
 from tacplan.local.protocol import (
@@ -54,7 +55,9 @@ from tacplan.types import (
     PlanStatus,
     RobotState,
     SpeedLimit,
+    SweepMode,
     TactileSample,
+    TentacleCommand,
 )
 
 log = logging.getLogger(__name__)
@@ -113,6 +116,7 @@ class TickResult:
     new_path: Path | None = None
     replan: PlanResult | None = None
     reflex: bool = False
+    guard: GuardResult | None = None
 
 
 def clamp_command(cmd: Command, v_max_mps: float, omega_max_radps: float) -> Command:
@@ -397,8 +401,9 @@ class Stack:
 
     def __init__(self, config: Config, world: WorldModel, policy: LocalPolicy,
                  guide: PathGuide | None, global_layer: GlobalLayer | None = None,
-                 gate: SpeedGate | None = None) -> None:
+                 gate: SpeedGate | None = None, guard: BodyGuard | None = None) -> None:
         self.config = config
+        self.guard = guard
         self.world = world
         self.policy = policy
         self.guide = guide
@@ -453,7 +458,7 @@ class Stack:
         self._tick += 1
         rc = self.config.robot
         update = rays = guidance = decision = limit = gate_res = None
-        new_path = replan = None
+        new_path = replan = guard_res = None
         fault = None
         reflex = False
         try:
@@ -506,6 +511,14 @@ class Stack:
                     limit = SpeedLimit(cap, gate_res.limit.source, gate_res.limit.reason)
                     command = Command(min(command.v_mps, cap), command.omega_radps,
                                       command.tentacle)
+            if self.guard is not None:
+                guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
+                                              command.v_mps, command.omega_radps)
+                command = Command(guard_res.v_mps, guard_res.omega_radps,
+                                  self._sense(pose, decision, guard_res))
+                if guard_res.changed and guard_res.v_mps < limit.v_max_mps:
+                    limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
+                                       "back off" if guard_res.backoff else "unconfirmed")
             if state.body_contact:
                 self._reflex_until = state.t_s + self.config.layered.reflex_s
             if state.t_s < self._reflex_until:
@@ -519,7 +532,38 @@ class Stack:
             command = Command.stop()
             limit = SpeedLimit(0.0, "stack", "fault")
         return TickResult(command, update, rays, guidance, decision, limit, fault,
-                          time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex)
+                          time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex,
+                          guard_res)
+
+    def _sense(self, pose, decision: Decision, guard: GuardResult) -> TentacleCommand:
+        """Active sensing with the body guard on: the tentacle's sweep aimed where the body
+        is about to go. When unconfirmed cells the arm can reach (within its length of the
+        mount, ±100° of the body axis) block the wanted motion, the sweep spans their
+        bearings from the mount (plus 15° each side); otherwise it leans half-way to the
+        chosen heading (±35°) and widens from 60° by half the heading change (to 90°).
+        Wide sweeps slow to 0.7 Hz (the joint's rate limit)."""
+        lim = math.radians(100.0)
+        w = guard.wanted
+        tc = self.config.tentacle
+        bear = np.empty(0)
+        if w.unknown > self.guard.params.unknown_cells:
+            c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            mx = pose.x_m + c * tc.mount_x_m - s * tc.mount_y_m
+            my = pose.y_m + s * tc.mount_x_m + c * tc.mount_y_m
+            dx, dy = w.unknown_xy[:, 0] - mx, w.unknown_xy[:, 1] - my
+            b = (np.arctan2(dy, dx) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+            bear = b[(np.hypot(dx, dy) <= tc.arm_length_m) & (np.abs(b) <= lim)]
+        if bear.size:
+            lo, hi = float(bear.min()) - math.radians(15.0), float(bear.max()) + \
+                math.radians(15.0)
+            lo, hi = max(lo, -lim), min(hi, lim)
+            centre, amp = 0.5 * (lo + hi), max(0.5 * (hi - lo), math.radians(20.0))
+        else:
+            rel = decision.rel_heading_rad
+            centre = min(max(0.25 * rel, -math.radians(10.0)), math.radians(10.0))
+            amp = lim - abs(centre)
+        rate = 1.0
+        return TentacleCommand(SweepMode.SWEEP, amp, rate, centre)
 
     def _gate(self, state: RobotState, rays: RayEval, decision: Decision,
               ref: Guidance | None) -> GateResult:

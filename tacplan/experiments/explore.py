@@ -51,6 +51,7 @@ from tacplan.experiments.trial import (
     trial_spec,
 )
 from tacplan.live import LiveOptions
+from tacplan.local.body_guard import BodyGuard
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
@@ -110,6 +111,8 @@ class FrontierGoals:
         self._bans: list[tuple[float, float, float]] = []  # x, y, until_s
         self.history: list[tuple[float, float, float, float]] = []
         self.last_frontiers: list[Frontier] = []
+        self.heading_rad: float | None = None  # the body's heading, set by the trial loop
+        self.origin_xy: tuple[float, float] | None = None  # where the robot entered
 
     def current(self) -> tuple[float, float] | None:
         """The goal last chosen."""
@@ -128,6 +131,8 @@ class FrontierGoals:
              field: CostField) -> tuple[float, float] | None:
         """The frontier goal for a robot at ``(x, y)`` at ``t_s`` (see the class doc)."""
         self._t_s = t_s
+        if self.origin_xy is None:
+            self.origin_xy = (x_m, y_m)
         g = self._goal
         if g is not None and t_s - self._chosen_s >= self.timeout_s:
             self._ban(g)
@@ -145,7 +150,9 @@ class FrontierGoals:
         state = self.world.occupancy.state()
         found: list[Frontier] = []
         for params in (self.params, replace(self.params, clearance_m=0.0)):
-            found = [f for f in find_frontiers(state, field, (x_m, y_m), params)
+            found = [f for f in find_frontiers(state, field, (x_m, y_m), params,
+                                               heading_rad=self.heading_rad,
+                                               origin_xy=self.origin_xy)
                      if all(math.hypot(f.x_m - bx, f.y_m - by) > self.keep_m
                             for bx, by, _ in self._bans)]
             if found or params.clearance_m == 0.0:
@@ -180,6 +187,8 @@ class ExploreSpecIn:
     stuck_distance_m: float = 0.05
     time_limit_s: float | None = None  # None: the course's
     frontiers: FrontierParams = field(default_factory=FrontierParams)
+    body_guard: bool = False  # the body guard and active sensing (experimental, see below)
+    inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
 
@@ -196,6 +205,9 @@ class ExploreSpecIn:
                              f"{', '.join(LIGHTING)}")
         if self.seed < 0:
             raise InputError(f"--seed {self.seed}: must be >= 0")
+        if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
+                                                 self.inflation_m >= 0):
+            raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
 
@@ -277,21 +289,34 @@ UNKNOWN_COST = 2.0
 
 
 def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: str | None,
-                        params: FrontierParams) -> tuple[Stack, FrontierGoals]:
+                        params: FrontierParams, body_guard: bool = False,
+                        inflation_m: float | None = None) -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
-    costing :data:`UNKNOWN_COST` extra per metre."""
+    costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
+    (None: ``[layered] inflation_m``).
+
+    ``body_guard`` adds :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
+    command whose swept footprint meets a touched cell or reachable unconfirmed ground) and
+    the stack's active sensing (the sweep aimed where the body goes, ±100°). Measured
+    (bench/bench_explore.py, seeds 0–1): it removes the body collisions but the robot then
+    dithers and ends ``stuck`` more often, so it is off by default."""
     alg = algorithm(policy, gate)
     assert alg.planner is not None
     lc = config.layered
     goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
-                      inflation_m=lc.inflation_m, unknown_policy="cost",
+                      inflation_m=lc.inflation_m if inflation_m is None else inflation_m,
+                      unknown_policy="cost",
                       unknown_cost=UNKNOWN_COST)
     layer = GlobalLayer(config, world, alg.planner, None, worker, goals=goals, params=cost)
     gate_obj = make_gate(alg.gate, config) if alg.gate != "none" else None
+    rc, tc = config.robot, config.tentacle
+    guard = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m,
+                      math.radians(100.0)) if body_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj), goals
+                 gate_obj, guard), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,
@@ -307,7 +332,8 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
     margin = config.rays.horizon_m + 0.5
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
-    stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers)
+    stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
+                                       spec.body_guard, spec.inflation_m)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",
@@ -339,6 +365,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
             robot.send(res.command)
             if on_tick is not None:
                 on_tick(res)
+            goals.heading_rad = state.odom.yaw_rad
             stack.plan_between_ticks(state)
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose

@@ -28,7 +28,11 @@ cells within the inflation radius of it are traversable (the robot can leave).
     U = G / (d0 + d)
 
 gain per metre of travel, with ``d0 > 0`` so frontiers next to the robot do not win by a
-vanishing denominator. Targets closer than ``min_distance_m`` (path) are skipped (the robot
+vanishing denominator. Two optional terms (off at their default 0): with the robot's heading
+given, ``turn_m_per_rad·|wrap(bearing to the target − heading)|`` is added to ``d`` (turning
+round costs a touch-only body time and risk); with the entry point given, ``U`` is
+multiplied by ``1 + outward_per_m·|target − entry|`` (prefer ground away from the entry).
+Targets closer than ``min_distance_m`` (path) are skipped (the robot
 is already there). Everything here is a pure function of arrays; frames and units are those
 of :mod:`tacplan.maps.grid` (world frame, metres, arrays ``[iy, ix]``).
 """
@@ -66,12 +70,16 @@ class FrontierParams:
     min_distance_m: float = 0.35
     d0_m: float = 0.5
     clearance_m: float = 0.25
+    turn_m_per_rad: float = 0.0
+    outward_per_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name, ok in (("reach_m", self.reach_m > 0), ("tile_m", self.tile_m > 0),
                          ("min_cells", self.min_cells >= 1),
                          ("min_distance_m", self.min_distance_m >= 0),
-                         ("d0_m", self.d0_m > 0), ("clearance_m", self.clearance_m >= 0)):
+                         ("d0_m", self.d0_m > 0), ("clearance_m", self.clearance_m >= 0),
+                         ("turn_m_per_rad", self.turn_m_per_rad >= 0),
+                         ("outward_per_m", self.outward_per_m >= 0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and ok):
                 raise InputError(f"frontier {name} = {v!r}: out of range")
@@ -207,7 +215,9 @@ def score(distance_m: np.ndarray | float, gain_m2: np.ndarray | float, d0_m: flo
 
 def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, float],
                    params: FrontierParams = FrontierParams(),
-                   distance: np.ndarray | None = None) -> list[Frontier]:
+                   distance: np.ndarray | None = None,
+                   heading_rad: float | None = None,
+                   origin_xy: tuple[float, float] | None = None) -> list[Frontier]:
     """The scored, reachable frontier clusters of ``state`` for a robot at ``start_xy``,
     best first (ties: nearer first). ``distance`` may pass a precomputed
     :func:`distance_field`; by default it is searched within :func:`known_window` (paths
@@ -243,8 +253,15 @@ def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, f
         return []
     tx, ty = ix[pick], iy[pick]
     gain = information_gain(state, g, tx, ty, params.reach_m)
-    u = score(dist[pick], gain, params.d0_m)
     wx, wy = g.cell_centre(tx, ty)
+    d_turn = dist[pick]
+    if heading_rad is not None and params.turn_m_per_rad > 0:
+        turn = np.abs((np.arctan2(wy - start_xy[1], wx - start_xy[0]) - heading_rad + math.pi)
+                      % (2 * math.pi) - math.pi)
+        d_turn = d_turn + params.turn_m_per_rad * turn
+    u = score(d_turn, gain, params.d0_m)
+    if origin_xy is not None and params.outward_per_m > 0:
+        u = u * (1.0 + params.outward_per_m * np.hypot(wx - origin_xy[0], wy - origin_xy[1]))
     out = [Frontier(int(sizes[lab[p]]), int(x), int(y), float(px), float(py), float(dd),
                     float(gg), float(uu))
            for p, x, y, px, py, dd, gg, uu in zip(pick, tx, ty, wx, wy, dist[pick], gain, u,

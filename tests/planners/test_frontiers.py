@@ -179,3 +179,38 @@ def test_find_frontiers_none_when_all_known():
     g = GridGeometry(0.05, 0.0, 0.0, 10, 10)
     st = np.full(g.shape, FREE, dtype=np.int8)
     assert find_frontiers(st, CostField(g, st), (0.2, 0.2)) == []
+
+
+def open_room():
+    """A 2 x 2 m room known in a 0.8 m square around its centre: frontier on every side."""
+    g = GridGeometry(0.05, 0.0, 0.0, 40, 40)
+    st = np.full(g.shape, UNKNOWN, dtype=np.int8)
+    st[12:28, 12:28] = FREE
+    return g, st
+
+
+def test_turn_penalty_and_outward_bias_rescore_as_documented():
+    g, st = open_room()
+    field = CostField(g, st, params=CostParams(inflation_m=0.1))
+    here = (1.0, 1.0)
+    plain = find_frontiers(st, field, here, FrontierParams())
+    # zero weights (the defaults) change nothing, whatever heading and origin are passed
+    same = find_frontiers(st, field, here, FrontierParams(), heading_rad=0.3,
+                          origin_xy=(0.0, 0.0))
+    assert [(f.ix, f.iy, f.score) for f in same] == [(f.ix, f.iy, f.score) for f in plain]
+    k = 0.5
+    turned = find_frontiers(st, field, here, FrontierParams(turn_m_per_rad=k),
+                            heading_rad=0.0)
+    for f in turned:
+        turn = abs(math.atan2(f.y_m - here[1], f.x_m - here[0]))
+        assert f.score == pytest.approx(f.gain_m2 / (0.5 + f.distance_m + k * turn))
+    # facing +x: the best frontier lies ahead, not behind
+    assert turned[0].x_m > here[0]
+    outward = find_frontiers(st, field, here, FrontierParams(outward_per_m=2.0),
+                             origin_xy=(0.0, 1.0))
+    for f in outward:
+        base = f.gain_m2 / (0.5 + f.distance_m)
+        assert f.score == pytest.approx(base * (1 + 2.0 * math.hypot(f.x_m, f.y_m - 1.0)))
+    assert outward[0].x_m > here[0]  # away from where the robot entered
+    with pytest.raises(InputError):
+        FrontierParams(turn_m_per_rad=-1.0)

@@ -1,0 +1,98 @@
+"""Explore to egress (issue 8): success rate and egress figures over seeds per course.
+
+For each unknown-space course (room-clutter, maze-deadend, dogleg-rubble) run the explore
+trial (``layered-dstar``, indoor lighting, the course's time limit) for seeds 0 … N−1 and
+tabulate the end reasons (egress / body_collision / stuck / time_limit / left_course) and,
+per course: successes/N, median time to egress, median ratio of the path taken to the
+shortest egress path on the true map, median explored area (touch-confirmed free) and median
+contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
+
+Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
+[--guard] [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--png DIR] [--json FILE]``
+(one process; ≈ 10–40 s of wall time per trial on a loaded machine). ``--png`` draws
+every trial's trajectory (``tacplan.plot.draw_trial``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+from tacplan.config import load_config
+from tacplan.experiments.explore import ExploreSpecIn, run_explore
+from tacplan.planners.frontiers import FrontierParams
+
+COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
+
+
+def _med(xs: list[float]) -> float | None:
+    return statistics.median(xs) if xs else None
+
+
+def _fmt(x: float | None, f: str = ".2f") -> str:
+    return "n/a" if x is None else format(x, f)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--course", nargs="*", default=list(COURSES))
+    ap.add_argument("--policy", default="layered-dstar")
+    ap.add_argument("--guard", action="store_true",
+                    help="body guard + active sensing on (ExploreSpecIn.body_guard)")
+    ap.add_argument("--inflation", type=float, default=None, help="lethal inflation (m)")
+    ap.add_argument("--turn", type=float, default=0.0, help="frontier turn_m_per_rad")
+    ap.add_argument("--outward", type=float, default=0.0, help="frontier outward_per_m")
+    ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
+    ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
+    args = ap.parse_args(argv)
+    cfg = load_config(None)
+    rows: list[dict] = []
+    for course in args.course:
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            t0 = time.perf_counter()
+            fp = FrontierParams(turn_m_per_rad=args.turn, outward_per_m=args.outward)
+            res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
+                                            frontiers=fp, body_guard=args.guard,
+                                            inflation_m=args.inflation), cfg)
+            m = res.metrics
+            row = {"course": course, "seed": seed, "end": res.end, "success": m.success,
+                   "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,
+                   "explored_area_m2": m.explored_area_m2,
+                   "contacts_per_m": m.base.contacts_per_m, "distance_m": m.base.distance_m,
+                   "sim_s": res.sim_time_s, "end_xy": [float(v) for v in res.true_xy[-1, 1:]],
+                   "wall_s": time.perf_counter() - t0}
+            rows.append(row)
+            print(f"{course:<14} seed {seed:>2}: {res.end:<15} t {res.sim_time_s:6.1f} s  "
+                  f"ratio {_fmt(m.path_ratio)}  at ({row['end_xy'][0]:.2f}, "
+                  f"{row['end_xy'][1]:.2f})  wall {row['wall_s']:.0f} s", flush=True)
+            if args.png is not None:
+                from tacplan.plot import draw_trial
+                args.png.mkdir(parents=True, exist_ok=True)
+                draw_trial(res, args.png / f"{course}-s{seed}.png")
+    print()
+    print(f"{'course':<14} {'success':>8} {'ends':<44} {'t_egress':>8} {'ratio':>6} "
+          f"{'area m2':>7} {'cont/m':>6}")
+    for course in args.course:
+        rs = [r for r in rows if r["course"] == course]
+        ok = [r for r in rs if r["success"]]
+        ends = Counter(r["end"] for r in rs)
+        ends_s = " ".join(f"{k}={v}" for k, v in sorted(ends.items()))
+        print(f"{course:<14} {len(ok):>3}/{len(rs):<4} {ends_s:<44} "
+              f"{_fmt(_med([r['time_to_egress_s'] for r in ok]), '.1f'):>8} "
+              f"{_fmt(_med([r['path_ratio'] for r in ok])):>6} "
+              f"{_fmt(_med([r['explored_area_m2'] for r in rs])):>7} "
+              f"{_fmt(_med([r['contacts_per_m'] for r in rs])):>6}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,229 @@
+"""The body guard: no motion whose swept footprint leaves touch-confirmed ground.
+
+The reactive policies choose a heading along rays from the body centre; the body is a
+``length_m × width_m`` box, and turning swings its corners out to the half diagonal (0.265 m
+for the 0.45 × 0.28 m Eleven) — over ground the ±60° forward tentacle may never have
+touched. The guard checks a command before it goes out:
+
+**Swept check.** The motion is predicted by :func:`rollout`: from the odometry pose and the
+current speeds, track ``(v, ω)`` for ``hold_s``, then brake to a stop (``accel_mps2``,
+``alpha_radps2``), poses every 25 ms. The *swept cells* are the
+grid cells whose centres lie in the footprint box grown by ``margin_m`` at any predicted pose
+but not in the grown box at the current pose (what the motion adds). Of these, the check
+counts the OCCUPIED ones and the UNKNOWN ones the arm can reach from here (within
+``reach_m`` of the mount and ``joint_limit_rad`` of the body axis: only those can be
+confirmed by sweeping; off the grid counts as unknown). A motion is *safe* when no swept
+cell is OCCUPIED and at most ``unknown_cells`` are UNKNOWN — any number once the wanted
+motion has waited ``sense_wait_s`` for them (what the arm has swept at and still not
+confirmed it cannot).
+
+**Choice.** When the wanted command is safe it goes out unchanged. Otherwise the guard takes
+the safe candidate nearest it — ``ω`` in {ω, ω/2, ω/4, 0} × ``v`` in {v, v_creep, v_creep/2,
+0} (an arc clears a wall a turn in place would hit), nearness ``|Δω|·w_omega + |Δv|`` —
+and, when no candidate moves the body at all, backs off straight at ``backoff_v_mps`` for
+``backoff_s`` (the ground behind is the trail the body came along; checked the same way),
+else stops. :class:`GuardResult` tells the stack where the unconfirmed cells were, so the
+tentacle can be pointed at them (active sensing).
+
+Frames: world (odometry) frame, metres, radians; ``v`` forward, ``ω`` CCW.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tacplan.errors import InputError
+from tacplan.maps.world import WorldModel
+from tacplan.types import Pose2
+
+
+@dataclass(frozen=True, slots=True)
+class GuardParams:
+    """Body guard parameters (see the module docstring); raises InputError when out of
+    range."""
+
+    margin_m: float = 0.03
+    hold_s: float = 0.3
+    alpha_radps2: float = 4.0
+    unknown_cells: int = 6
+    v_creep_mps: float = 0.1
+    w_omega: float = 0.3
+    backoff_v_mps: float = 0.06
+    backoff_s: float = 0.6
+    sense_wait_s: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name, ok in (("margin_m", self.margin_m >= 0), ("hold_s", self.hold_s > 0),
+                         ("alpha_radps2", self.alpha_radps2 > 0),
+                         ("unknown_cells", self.unknown_cells >= 0),
+                         ("v_creep_mps", self.v_creep_mps > 0), ("w_omega", self.w_omega >= 0),
+                         ("backoff_v_mps", self.backoff_v_mps > 0),
+                         ("backoff_s", self.backoff_s >= 0),
+                         ("sense_wait_s", self.sense_wait_s >= 0)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and ok):
+                raise InputError(f"body guard {name} = {v!r}: out of range")
+
+
+@dataclass(frozen=True, slots=True)
+class SweptCheck:
+    """Swept cells of one predicted motion: how many are OCCUPIED / UNKNOWN, and the world
+    positions ``(K, 2)`` of the unknown ones' centres."""
+
+    occupied: int
+    unknown: int
+    unknown_xy: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class GuardResult:
+    """The guard's verdict on one tick: the command to send, whether it differs from the
+    wanted one, whether it is a back-off, and the wanted motion's check."""
+
+    v_mps: float
+    omega_radps: float
+    changed: bool
+    backoff: bool
+    wanted: SweptCheck
+
+
+def rollout(pose: Pose2, v0_mps: float, w0_radps: float, v_mps: float, omega_radps: float,
+            hold_s: float, accel_mps2: float, alpha_radps2: float, dt_s: float = 0.025,
+            max_s: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses ``(x, y, yaw)`` every ``dt_s`` of a unicycle that starts at ``pose`` moving at
+    ``(v0, ω0)``, tracks ``(v, ω)`` for ``hold_s`` and then brakes to a stop, its speeds
+    changing at most ``accel_mps2`` / ``alpha_radps2`` (midpoint integration; at most
+    ``max_s``)."""
+    x, y, th = pose.x_m, pose.y_m, pose.yaw_rad
+    v, w = v0_mps, w0_radps
+    dv, dw = accel_mps2 * dt_s, alpha_radps2 * dt_s
+    xs, ys, ts = [], [], []
+    t = 0.0
+    while t < max_s:
+        tv, tw = (v_mps, omega_radps) if t < hold_s else (0.0, 0.0)
+        v += min(max(tv - v, -dv), dv)
+        w += min(max(tw - w, -dw), dw)
+        mid = th + 0.5 * w * dt_s
+        x += v * dt_s * math.cos(mid)
+        y += v * dt_s * math.sin(mid)
+        th += w * dt_s
+        t += dt_s
+        xs.append(x)
+        ys.append(y)
+        ts.append(th)
+        if t >= hold_s and v == 0.0 and w == 0.0:
+            break
+    return np.array(xs), np.array(ys), np.array(ts)
+
+
+class BodyGuard:
+    """The body guard on a world model (module docstring)."""
+
+    def __init__(self, world: WorldModel, length_m: float, width_m: float,
+                 accel_mps2: float, mount_xy_m: tuple[float, float], reach_m: float,
+                 joint_limit_rad: float, params: GuardParams | None = None) -> None:
+        self.world = world
+        self.accel_mps2 = accel_mps2
+        self.mount_xy_m = mount_xy_m
+        self.reach_m = reach_m
+        self.joint_limit_rad = joint_limit_rad
+        self.params = params if params is not None else GuardParams()
+        m = self.params.margin_m
+        self.hl = 0.5 * length_m + m
+        self.hw = 0.5 * width_m + m
+        self.radius_m = math.hypot(self.hl, self.hw)
+        self._backoff_until = -math.inf
+        self._unknown_since: float | None = None
+        self._tolerate_unknown = False
+        self.checks = 0
+
+    def check(self, pose: Pose2, v_mps: float, omega_radps: float, v0_mps: float = 0.0,
+              w0_radps: float = 0.0) -> SweptCheck:
+        """The swept check of ``(v, ω)`` from ``pose`` moving at ``(v0, ω0)``."""
+        self.checks += 1
+        g = self.world.geometry
+        p = self.params
+        px, py, pth = rollout(pose, v0_mps, w0_radps, v_mps, omega_radps, p.hold_s,
+                              self.accel_mps2, p.alpha_radps2)
+        reach = self.radius_m + g.resolution_m
+        x0, x1 = min(px.min(), pose.x_m) - reach, max(px.max(), pose.x_m) + reach
+        y0, y1 = min(py.min(), pose.y_m) - reach, max(py.max(), pose.y_m) + reach
+        ix0, iy0 = g.world_to_cell(np.array([x0]), np.array([y0]))
+        ix1, iy1 = g.world_to_cell(np.array([x1]), np.array([y1]))
+        jx = np.arange(int(ix0[0]), int(ix1[0]) + 1)
+        jy = np.arange(int(iy0[0]), int(iy1[0]) + 1)
+        cx, cy = g.cell_centre(jx, jy)
+        gx, gy = np.meshgrid(cx, cy)  # [row, col]
+        # inside the grown box at the current pose: not swept by the motion
+        c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        dx, dy = gx - pose.x_m, gy - pose.y_m
+        here = (np.abs(dx * c0 + dy * s0) <= self.hl) & (np.abs(-dx * s0 + dy * c0) <= self.hw)
+        cs, sn = np.cos(pth)[:, None, None], np.sin(pth)[:, None, None]
+        ddx, ddy = gx[None] - px[:, None, None], gy[None] - py[:, None, None]
+        inside = ((np.abs(ddx * cs + ddy * sn) <= self.hl) &
+                  (np.abs(-ddx * sn + ddy * cs) <= self.hw)).any(axis=0)
+        swept = inside & ~here
+        if not swept.any():
+            return SweptCheck(0, 0, np.empty((0, 2)))
+        occ = self.world.occupancy
+        ok_x = (jx >= 0) & (jx < g.nx)
+        ok_y = (jy >= 0) & (jy < g.ny)
+        lo = np.zeros(gx.shape)  # off the grid: log-odds 0, unknown
+        sub = occ.logodds[np.ix_(np.clip(jy, 0, g.ny - 1), np.clip(jx, 0, g.nx - 1))]
+        lo = np.where(ok_y[:, None] & ok_x[None, :], sub, lo)
+        occupied = swept & (lo > occ.l_occupied)
+        unknown = swept & (lo >= occ.l_free) & ~occupied
+        if unknown.any():  # only what the arm can reach from here can be confirmed
+            mx = pose.x_m + c0 * self.mount_xy_m[0] - s0 * self.mount_xy_m[1]
+            my = pose.y_m + s0 * self.mount_xy_m[0] + c0 * self.mount_xy_m[1]
+            ex, ey = gx - mx, gy - my
+            b = (np.arctan2(ey, ex) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+            unknown &= (np.hypot(ex, ey) <= self.reach_m) & (np.abs(b) <= self.joint_limit_rad)
+        return SweptCheck(int(np.count_nonzero(occupied)), int(np.count_nonzero(unknown)),
+                          np.column_stack([gx[unknown], gy[unknown]]))
+
+    def safe(self, c: SweptCheck) -> bool:
+        """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
+        once the tentacle has been aimed at them for ``sense_wait_s``)."""
+        return c.occupied == 0 and (self._tolerate_unknown or
+                                    c.unknown <= self.params.unknown_cells)
+
+    def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
+               v_mps: float, omega_radps: float) -> GuardResult:
+        """The command to send for the wanted ``(v, ω)`` at ``t_s`` with the body at ``pose``
+        moving at ``(v0, ω0)`` (module docstring)."""
+        p = self.params
+        cur = (v0_mps, w0_radps)
+        self._tolerate_unknown = False
+        wanted = self.check(pose, v_mps, omega_radps, *cur)
+        if wanted.occupied == 0 and wanted.unknown > p.unknown_cells:
+            if self._unknown_since is None:
+                self._unknown_since = t_s
+            # sensed for long enough: what is still unknown the arm cannot confirm
+            self._tolerate_unknown = t_s - self._unknown_since >= p.sense_wait_s
+        else:
+            self._unknown_since = None
+        if t_s < self._backoff_until:
+            back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
+            if self.safe(back):
+                return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
+            self._backoff_until = -math.inf
+        if self.safe(wanted):
+            return GuardResult(v_mps, omega_radps, False, False, wanted)
+        vs = sorted({v_mps, min(v_mps, p.v_creep_mps), min(v_mps, 0.5 * p.v_creep_mps),
+                     p.v_creep_mps, 0.0}, reverse=True)
+        ws = [omega_radps, 0.5 * omega_radps, 0.25 * omega_radps, 0.0] if omega_radps else [0.0]
+        cands = sorted((abs(w - omega_radps) * p.w_omega + abs(v - v_mps), v, w)
+                        for v in vs for w in ws if (v, w) != (v_mps, omega_radps)
+                        and (v, w) != (0.0, 0.0))
+        for _, v, w in cands:
+            if self.safe(self.check(pose, v, w, *cur)):
+                return GuardResult(v, w, True, False, wanted)
+        back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
+        if self.safe(back):
+            self._backoff_until = t_s + p.backoff_s
+            return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
+        return GuardResult(0.0, 0.0, True, False, wanted)

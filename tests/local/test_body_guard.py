@@ -1,0 +1,124 @@
+"""The body guard (tacplan.local.body_guard): its swept check against a brute-force oracle,
+and its choice of command."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tacplan.config import load_config
+from tacplan.local.body_guard import BodyGuard, GuardParams, rollout
+from tacplan.maps.grid import GridGeometry
+from tacplan.maps.world import WorldModel
+from tacplan.types import Pose2
+
+CFG = load_config(None)
+RC = CFG.robot
+TC = CFG.tentacle
+
+
+def _guard(params: GuardParams | None = None) -> BodyGuard:
+    world = WorldModel(CFG, GridGeometry(0.025, -2.0, -2.0, 160, 160))
+    return BodyGuard(world, RC.length_m, RC.width_m, RC.accel_max_mps2,
+                     (TC.mount_x_m, TC.mount_y_m), TC.arm_length_m, math.radians(100.0),
+                     params)
+
+
+def _free_all(guard: BodyGuard) -> None:
+    guard.world.mark_free(np.arange(guard.world.geometry.size), -3.0)
+
+
+def _oracle_occupied(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
+    """Occupied cells whose centre lies in the grown box at some rollout pose and not at
+    the start pose: brute force over every cell of the grid."""
+    g = guard.world.geometry
+    occ = guard.world.occupancy
+    jy, jx = np.nonzero(occ.logodds > occ.l_occupied)
+    cx, cy = g.cell_centre(jx, jy)
+    px, py, pth = rollout(pose, 0.0, 0.0, v, w, guard.params.hold_s, guard.accel_mps2,
+                          guard.params.alpha_radps2)
+
+    def inside(x, y, yaw):
+        dx, dy = cx - x, cy - y
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (np.abs(dx * c + dy * s) <= guard.hl) & (np.abs(-dx * s + dy * c) <= guard.hw)
+
+    hit = np.zeros(len(cx), bool)
+    for x, y, yaw in zip(px, py, pth, strict=True):
+        hit |= inside(x, y, yaw)
+    return int(np.count_nonzero(hit & ~inside(pose.x_m, pose.y_m, pose.yaw_rad)))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-0.3, 0.3), st.floats(-1.2, 1.2), st.floats(-math.pi, math.pi),
+       st.lists(st.tuples(st.floats(-0.8, 0.8), st.floats(-0.8, 0.8)), min_size=1,
+                max_size=12))
+def test_swept_check_counts_occupied_cells_like_brute_force(v, w, yaw, points):
+    guard = _guard()
+    _free_all(guard)
+    xs, ys = np.array(points).T
+    guard.world.add_contact_points(0.0, xs, ys)
+    guard.world.add_contact_points(0.0, xs, ys)  # twice: l_hit above the occupied level
+    pose = Pose2(0.0, 0.0, yaw)
+    c = guard.check(pose, v, w)
+    assert c.occupied == _oracle_occupied(guard, pose, v, w)
+    assert c.unknown == 0
+
+
+def test_a_wall_beside_the_body_blocks_turning_in_place_but_not_driving_along_it():
+    guard = _guard()
+    _free_all(guard)
+    # a wall 0.2 m to the left of the body centre, parallel to the heading
+    x = np.linspace(-1.0, 1.0, 81)
+    guard.world.add_contact_points(0.0, x, np.full_like(x, 0.2))
+    guard.world.add_contact_points(0.0, x, np.full_like(x, 0.2))
+    pose = Pose2(0.0, 0.0, 0.0)
+    assert guard.safe(guard.check(pose, 0.2, 0.0))
+    turn = guard.check(pose, 0.0, 1.2)
+    assert turn.occupied > 0 and not guard.safe(turn)
+    res = guard.filter(0.0, pose, 0.0, 0.0, 0.0, 1.2)
+    assert res.changed  # the wanted turn is not sent
+    assert guard.safe(guard.check(pose, res.v_mps, res.omega_radps))
+
+
+def test_unknown_ground_the_arm_can_reach_blocks_until_sensed_for_a_while():
+    guard = _guard(GuardParams(sense_wait_s=1.0))
+    pose = Pose2(0.0, 0.0, 0.0)
+    guard.world.mark_footprint(pose)  # only the footprint is known
+    c = guard.check(pose, 0.3, 0.0)
+    assert c.occupied == 0 and c.unknown > guard.params.unknown_cells
+    first = guard.filter(0.0, pose, 0.0, 0.0, 0.3, 0.0)
+    assert (first.v_mps, first.omega_radps) != (0.3, 0.0)
+    later = guard.filter(1.5, pose, 0.0, 0.0, 0.3, 0.0)
+    assert (later.v_mps, later.omega_radps) == (0.3, 0.0) and not later.changed
+
+
+def test_confirmed_free_ground_passes_the_wanted_command_unchanged():
+    guard = _guard()
+    _free_all(guard)
+    res = guard.filter(0.0, Pose2(0.3, -0.2, 1.0), 0.1, 0.0, 0.25, -0.6)
+    assert (res.v_mps, res.omega_radps, res.changed, res.backoff) == (0.25, -0.6, False,
+                                                                      False)
+
+
+def test_boxed_in_the_guard_sends_only_what_keeps_clear():
+    guard = _guard()
+    _free_all(guard)
+    # contacts all round just outside the grown box (0.255 x 0.17 m half sizes): no
+    # translation keeps clear of them, at most a slight turn
+    u = np.linspace(-1.0, 1.0, 60)
+    hx, hy = guard.hl + 0.02, guard.hw + 0.02
+    xs = np.concatenate([hx * u, hx * u, np.full_like(u, hx), np.full_like(u, -hx)])
+    ys = np.concatenate([np.full_like(u, hy), np.full_like(u, -hy), hy * u, hy * u])
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, xs, ys)
+    pose = Pose2(0.0, 0.0, 0.0)
+    res = guard.filter(0.0, pose, 0.0, 0.0, 0.3, 0.5)
+    assert res.changed and not res.backoff and res.v_mps == 0.0
+    assert abs(res.omega_radps) <= 0.25 * 0.5
+    assert _oracle_occupied(guard, pose, res.v_mps, res.omega_radps) == 0
+    for v, w in ((0.3, 0.5), (0.1, 0.0), (-0.06, 0.0), (0.0, 1.2)):
+        assert not guard.safe(guard.check(pose, v, w))
