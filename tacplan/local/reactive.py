@@ -21,6 +21,15 @@ width, 0.28 m) M3's ``J_mem`` is ``RayEval.j_mem_strip``, the ray integral of
 the paper's line integral exactly (``RayEval.j_mem``); so is a ``RayEval`` that carries no
 strip integral. M1 and M2 do not read memory.
 
+**Memory on the contact arc.** The other reading of §4.3 ("the CNT flexure localizes contact
+arcs along the arm … so that ∫_ray(θ) M_t(x) dx penalizes recently contacted regions") keeps
+the line integral and changes where a contact deposits: ``[memory] contact_arc_m`` puts α on
+the bent arm's arc, in free space, and ``[memory] arm_contact_bend_deg`` adds the mid-arm
+contacts only the flexure sees (:mod:`tacplan.maps.world`). The cost is unchanged:
+``J_mem = ∫_ray M_t dx`` over the whole ray to the horizon (not cut at ``d_free``). Measured
+figures, and why neither reading makes M1 reverse more than M3 on every course, are in
+``docs/memory.md``.
+
 **Memory normalisation.** The ray integral ``J_mem = ∫_ray M_t dx`` (memory units × m) is
 unbounded in practice: under constant contact a cell tends to α/ρ (≈ 1200 α at 83 Hz with a
 10 s half-life), which would drown every other term. With ``mem_norm = "saturate"`` (default)
