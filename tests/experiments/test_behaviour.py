@@ -92,7 +92,8 @@ def test_cbv_drops_in_dark(trials):
 
 @pytest.mark.xfail(strict=True, reason=(
     "not reproducible on this course: every trial of every policy ends in a body collision "
-    "after 2.5-3.2 m (odometry drift on the ramp tiles takes the body into the east pylon, "
+    "after 2.5-3.2 m (unseen heading noise and slip on the ramp tiles put the body 0.3-0.5 m "
+    "off its odometry pose and into the east pylon, "
     "which the arm mostly meets mid-arm, FSR < 0.5 N), one reversal per trial. Over seeds "
     "0-9: M1 11, M3 12 (tip-cell memory never changes a decision: the tip cell is OCCUPIED, "
     "so a ray through memory is already cut by d_free), M3 strip 14, M3 on the contact arc "
@@ -125,8 +126,9 @@ def test_contact_arc_m3_reverses_less_than_m1_in_the_cluttered_room(trials):
 
 @pytest.mark.xfail(strict=True, reason=(
     "the contact arc doubles reversals in the 0.8 m rubble dog-leg (seeds 0-9: M1 15, "
-    "M3-arc 32, both 6/10; contacts/m 1.7 vs 3.0): the arm touches both walls, so memory "
-    "fills the lane ahead and the saturated term flips between near-equal rays; "
+    "M3-arc 32, both 6/10; contacts/m 1.7 vs 3.0): in the narrow lane the whole-arm arc "
+    "lays memory across the lane in front of the body and M3 swerves where M1 drives "
+    "straight (seed 3: M1 no turn in the first 6 s, M3-arc left-left-right); "
     "contact_arc_m = 0.25 gives 12 there but 38 = M1 in the room (docs/memory.md)"))
 def test_contact_arc_m3_reverses_less_than_m1_in_the_rubble_dogleg(trials):
     got = _arc_vs_m1(trials, "dogleg-rubble")
