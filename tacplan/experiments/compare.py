@@ -80,10 +80,11 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("progress_m", "progress", "m"),
     ("repetitions", "repetitions", ""),
     ("body_collisions", "body collisions", ""),
-    ("tt_early_m", "TT bound at 25 %", "m"),
+    ("tt_early_m", "TT bound, first 25 % of the limit", "m"),
     ("tt_final_m", "TT bound at the end", "m"),
-    ("contact_rate_early_hz", "contact rate, first 25 %", "1/s"),
-    ("dwell_early_frac", "dwell fraction, first 25 %", ""),
+    ("contact_rate_early_hz", "contact rate, first 25 % of the limit", "1/s"),
+    ("dwell_early_frac", "dwell fraction, first 25 % of the limit", ""),
+    ("commanded_speed_mps", "mean commanded speed", "m/s"),
 )
 METRIC_KEYS = tuple(k for k, _, _ in METRICS)
 ROW_KEYS = ("arm", "policy", "seed", "end", "success", *METRIC_KEYS, "wall_time_s")

@@ -27,6 +27,8 @@ Definitions (defaults in brackets):
   ``√(((v − v_ref)/v_max)² + ((ω − ω_ref)/ω_max)²)`` against the reference follower's
   command on the true map.
 - **body collisions** — rising edges of the body-contact flag.
+- **commanded speed** — the mean issued forward speed ``(1/K) Σ_k v_k`` over the
+  ``/command`` messages up to the end of the trial (m/s; the paper's Figure 6).
 - **distance** — ``Σ ‖p_{k+1} − p_k‖`` of the true pose.
 - **tactile traversability TT** — the bottleneck margin of the best path on touch-confirmed
   free space (:func:`tactile_traversability`), kept online as a monotone lower bound
@@ -35,8 +37,11 @@ Definitions (defaults in brackets):
   trial, :class:`RouteTT` (start cell → a goal region on the route, the choice argued
   there) recomputes it on the map at most ``[metrics] tt_rate_hz`` times a second and the
   run logs ``/tt`` every tick.
-- **early window** — the first quarter of the trial, ``[t_0, t_0 + ¼(t_end − t_0)]``
-  (:func:`early_end_s`). ``tt_early_m`` — the TT bound ``T̲`` at its end
+- **early window** — the first quarter of the trial's time limit ``L``, ``[t_0,
+  min(t_0 + ¼L, t_end)]`` (:func:`early_end_s`). ``L`` is fixed before the trial starts,
+  so the early predictors are causal: a fraction of the trial's *own* duration would tell
+  them how long the trial lasted, i.e. its outcome. A trial ending before ``t_0 + ¼L`` is
+  scored over the time it ran. ``tt_early_m`` — the TT bound ``T̲`` at its end
   (:func:`tt_at`; ``-inf`` while the goal is unreached); ``tt_final_m`` — ``T̲`` at the
   end of the trial; ``contact_rate_early_hz`` — debounced contact onsets per second in it
   (:func:`contact_rate`); ``dwell_early_frac`` — the fraction of it with true speed below
@@ -786,13 +791,16 @@ def r_squared(x: Any, y: Any) -> float:
 
 # ----------------------------------------------------------------------------- early window
 
-#: The early window of a trial: its first quarter (``tt_early_m`` and the baselines).
+#: The early window of a trial: the first quarter of its time limit (``tt_early_m`` and
+#: the baselines).
 EARLY_FRACTION = 0.25
 
 
-def early_end_s(t0_s: float, t_end_s: float, fraction: float = EARLY_FRACTION) -> float:
-    """End of the early window: ``t_e = t_0 + f·(t_end − t_0)`` (s) [f = 0.25]."""
-    return t0_s + fraction * (t_end_s - t0_s)
+def early_end_s(t0_s: float, t_end_s: float, time_limit_s: float,
+                fraction: float = EARLY_FRACTION) -> float:
+    """End of the early window: ``t_e = min(t_0 + f·L, t_end)`` (s) [f = 0.25, ``L`` the
+    time limit] — causal, unlike a fraction of the trial's own duration."""
+    return min(t0_s + fraction * time_limit_s, t_end_s)
 
 
 def tt_at(t_s: Any, tt_lower_m: Any, t_query_s: float) -> float:
@@ -882,6 +890,7 @@ class TrialMetrics:
     tt_final_m: float | None = None
     contact_rate_early_hz: float | None = None
     dwell_early_frac: float | None = None
+    commanded_speed_mps: float | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (non-finite numbers become None) with the ``tacplan run --json``
@@ -904,6 +913,7 @@ class TrialMetrics:
             "tt_early_m": num(self.tt_early_m), "tt_final_m": num(self.tt_final_m),
             "contact_rate_early_hz": num(self.contact_rate_early_hz),
             "dwell_early_frac": num(self.dwell_early_frac),
+            "commanded_speed_mps": num(self.commanded_speed_mps),
         }
 
 
@@ -947,6 +957,7 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
     cpu = (cpu_share(log.column("/tick", "cpu_s"), log.column("/tick", "wall_s"))
            if tick_t.size >= 2 else None)
     omega = log.column("/command", "omega_radps")
+    v_cmd = log.column("/command", "v_mps")[cmd_t <= t_end] if cmd_t.size else cmd_t
     rev = heading_reversals(cmd_t, omega, spec.reversals) if cmd_t.size else 0
     disagreement = None
     if log.count("/reference_command") and cmd_t.size:
@@ -961,7 +972,7 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
     faults: dict[str, int] = {}
     for k in f_k:
         faults[k] = faults.get(k, 0) + 1
-    t_early = early_end_s(t0, t_end)
+    t_early = early_end_s(t0, t_end, spec.time_limit_s)
     tt_early = tt_final = rate_early = dwell_early = None
     if log.count("/tt"):
         tt_t, tt_lo = log.column("/tt", "t_s"), log.column("/tt", "tt_lower_m")
@@ -981,4 +992,5 @@ def metrics_from_log(log: LogData, spec: TrialSpec) -> TrialMetrics:
         contact_onsets=onsets, heading_reversals=rev, command_disagreement=disagreement,
         body_collisions=body_collisions(log.column("/odom", "body_contact", dtype=bool)),
         faults=faults, tt_early_m=tt_early, tt_final_m=tt_final,
-        contact_rate_early_hz=rate_early, dwell_early_frac=dwell_early)
+        contact_rate_early_hz=rate_early, dwell_early_frac=dwell_early,
+        commanded_speed_mps=float(np.mean(v_cmd)) if v_cmd.size else None)

@@ -314,10 +314,10 @@ def validity_table(res: Results) -> Table | None:
                  ("", "", "d", "d", ".3f", "d", ".3f", ""), rows,
                  "AUC of the predictor (oriented so larger = more traversable) against "
                  "success, ½ = chance; R² of traversal time on the predictor over the "
-                 "successful trials. Caveat: the early window is 25 % of each trial's own "
-                 "duration, so every early predictor carries the trial's length, and the "
-                 "two baselines are divided by that window: their R² against time is partly "
-                 "by construction")
+                 "successful trials. The early window is the first 25 % of the trial's time "
+                 "limit (fixed before the trial, so the predictors are causal); a trial that "
+                 "ends sooner is scored over the time it ran, so an early failure still "
+                 "shortens its own window")
 
 
 def mean_ci(v: np.ndarray) -> tuple[float, float, float]:

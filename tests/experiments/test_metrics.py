@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -362,6 +363,7 @@ def test_metrics_from_log_hand_trace(tmp_path):
     assert m.progress_m == pytest.approx(0.3 * 9.9)
     assert m.rate_of_advance_mps == pytest.approx(0.3 * 9.9 / 9.5)
     assert m.rate_of_advance_dhs_mps == pytest.approx(2.85 / 9.5)
+    assert m.commanded_speed_mps == pytest.approx(0.3)
     assert m.latency.p50_ms == m.latency.p99_ms == 2.0
     assert m.cpu_share == pytest.approx(0.05)
     assert m.contact_onsets == 2 and m.contacts_per_m == pytest.approx(2 / 2.85)
@@ -392,7 +394,9 @@ def test_metrics_from_log_fault():
 
 
 def test_early_window_helpers_by_hand():
-    assert early_end_s(2.0, 10.0) == 4.0 and early_end_s(0.0, 8.0, 0.5) == 4.0
+    # a quarter of the time limit, never past the trial's end
+    assert early_end_s(2.0, 100.0, 8.0) == 4.0 and early_end_s(0.0, 80.0, 8.0, 0.5) == 4.0
+    assert early_end_s(2.0, 3.0, 8.0) == 3.0
     t, v = [0.0, 1.0, 2.0], [math.nan, 0.1, 0.2]
     assert tt_at(t, v, -1.0) == -math.inf  # before the first sample
     assert tt_at(t, v, 0.5) == -math.inf  # null: unreachable
@@ -427,8 +431,9 @@ def test_metrics_from_log_reads_tt_and_the_early_window(tmp_path):
 
     mem = MemoryRecorder()
     run(RunRecorder(mem))
-    m = metrics_from_log(mem.data(), SPEC)
-    # finish at 9.5 s: the early window is [0, 2.375] s
+    spec = dataclasses.replace(SPEC, time_limit_s=9.5)
+    m = metrics_from_log(mem.data(), spec)
+    # time limit 9.5 s: the early window is [0, 2.375] s
     assert m.tt_early_m == 0.05 and m.tt_final_m == 0.08
     assert m.contact_rate_early_hz == pytest.approx(1 / 2.375)  # the onset at 1.0 s
     assert m.dwell_early_frac == 0.0  # 0.3 m/s throughout
@@ -436,7 +441,11 @@ def test_metrics_from_log_reads_tt_and_the_early_window(tmp_path):
     assert (j["tt_early_m"], j["tt_final_m"]) == (0.05, 0.08)
     f = tmp_path / "tt.mcap"
     run(RunRecorder(McapRecorder(f, RunMeta(seed=1))))
-    assert metrics_from_log(read_log(f), SPEC) == m  # null survives the file as -inf
+    assert metrics_from_log(read_log(f), spec) == m  # null survives the file as -inf
+    # a 60 s limit: the window would end at 15 s, past the finish (9.5 s): scored to 9.5 s
+    m60 = metrics_from_log(mem.data(), SPEC)
+    assert m60.tt_early_m == 0.08
+    assert m60.contact_rate_early_hz == pytest.approx(2 / 9.5)  # both onsets in [0, 9.5]
     # no /tt (a log from before TT, a real robot): None, and JSON null
     mem2 = MemoryRecorder()
     _trial(RunRecorder(mem2))
@@ -451,7 +460,7 @@ def test_tt_early_is_minus_inf_while_the_goal_is_unreached():
     for k in range(100):
         rec.tt(0.1 * k, -math.inf, -math.inf if k < 60 else 0.02)
     _trial(rec)
-    m = metrics_from_log(mem.data(), SPEC)
-    assert m.tt_early_m == -math.inf and m.tt_final_m == 0.02
+    m = metrics_from_log(mem.data(), dataclasses.replace(SPEC, time_limit_s=20.0))
+    assert m.tt_early_m == -math.inf and m.tt_final_m == 0.02  # early window [0, 5] s
     assert m.to_json_dict()["tt_early_m"] is None
     assert mem.data().messages["/tt"][0] == {"t_s": 0.0, "tt_m": None, "tt_lower_m": None}
