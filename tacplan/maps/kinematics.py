@@ -59,10 +59,14 @@ class TentacleKinematics:
         """Points of the arm at arc lengths ``s_m`` (m, from the mount, 0 … L) in the robot
         frame (m), for joint angle φ and total bend β (``s = L`` gives :meth:`tip_robot`)."""
         s = np.asarray(s_m, dtype=np.float64)
-        if self.cfg.bend_model == "rigid":
+        k = bend_rad / self.cfg.arm_length_m  # curvature (1/m)
+        if self.cfg.bend_model == "rigid" or k == 0.0:
             ax, ay = s, np.zeros_like(s)
+        elif abs(bend_rad) < 1e-6:  # series, as arc_tip: sin(ks)/k ≈ s − k²s³/6 …
+            ax, ay = s - k * k * s**3 / 6.0, k * s * s / 2.0 - k**3 * s**4 / 24.0
         else:
-            ax, ay = arc_tip(s, bend_rad * s / self.cfg.arm_length_m)
+            ks = k * s
+            ax, ay = np.sin(ks) / k, (1.0 - np.cos(ks)) / k
         c, sn = math.cos(joint_rad), math.sin(joint_rad)
         return (self.cfg.mount_x_m + c * ax - sn * ay, self.cfg.mount_y_m + sn * ax + c * ay)
 

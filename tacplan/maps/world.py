@@ -198,14 +198,13 @@ class WorldModel:
         return UpdateReport(tuple(contacts), dropped)
 
     def _arc_cells(self, pose: Pose2, smp: TactileSample) -> np.ndarray:
-        """Distinct cells of the contact arc: the bent arm's points at the arc lengths
-        ``[L − contact_arc_m, L]`` (every half cell, the tip included), off-grid ones left
-        out."""
+        """Cells of the contact arc (repeats possible; the memory step adds α once per
+        distinct cell): the bent arm's points at the arc lengths ``[L − contact_arc_m, L]``
+        (every half cell, the tip included), off-grid ones left out."""
         assert self._arc_s is not None
         ax, ay = self.kinematics.arm_points_robot(smp.joint_rad, smp.bend_rad, self._arc_s)
         wx, wy = pose.to_world(ax, ay)
-        cells, _ = self.geometry.cells_of_points(wx, wy)
-        return np.unique(cells)
+        return self.geometry.cells_of_points(wx, wy)[0]
 
     def _sweep(self, pose: Pose2, a: TactileSample, b: TactileSample) -> None:
         """Mark free the triangle the arm swept from sample ``a`` to ``b`` (no contact)."""
