@@ -60,7 +60,7 @@ from tacplan.config import Config, load_config, loads_config
 from tacplan.errors import InputError, TacplanError
 from tacplan.experiments.compare import METRIC_KEYS, trial_row
 from tacplan.experiments.trial import LIGHTING, TrialSpecIn, run_trial
-from tacplan.logs import git_revision
+from tacplan.logs import RecordOptions, git_revision
 from tacplan.sim.course import load_course
 from tacplan.stack import ALGORITHMS
 
@@ -368,9 +368,14 @@ def run_campaign_job(job: CampaignJob) -> dict[str, Any]:
     wall0 = time.perf_counter()
     try:
         cfg = loads_config(job.config_toml, "<campaign job>")
+        # A trial without a kept log records only what its metrics read: no rays, memory
+        # grids or operator scene (they cost encoding time and nobody will look at them).
+        record = RecordOptions() if job.log_path is not None else \
+            RecordOptions(rays_every_n=0, memory_period_s=-1.0, scene_period_s=-1.0)
         spec = TrialSpecIn(course=t.course, policy=t.algorithm, lighting=t.lighting,
                            seed=t.seed, laps=job.laps,
-                           log_path=None if job.log_path is None else Path(job.log_path))
+                           log_path=None if job.log_path is None else Path(job.log_path),
+                           record=record)
         if job.log_path is not None:
             Path(job.log_path).parent.mkdir(parents=True, exist_ok=True)
         res = trial_row_full(run_trial(spec, cfg))
