@@ -38,7 +38,7 @@ def per_trial_costs(design: C.Design) -> dict[tuple[str, str], tuple[float, floa
     for c in design.cells:
         c0, w0 = time.process_time(), time.perf_counter()
         run_trial(TrialSpecIn(course=c.course, policy=c.algorithm, lighting=c.lighting,
-                              seed=design.base_seed), cfg)
+                              seed=design.base_seed, record=C.LEAN_RECORD), cfg)
         out[(c.algorithm, c.lighting)] = (time.process_time() - c0, time.perf_counter() - w0)
     return out
 

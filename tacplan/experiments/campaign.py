@@ -83,6 +83,9 @@ DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
 MANIFEST = "campaign.json"
 ROWS_CSV = "rows.csv"
 ROWS_PARQUET = "rows.parquet"
+#: What a trial without a kept log records: only what its metrics read — no rays, memory
+#: grids or operator scene (they cost encoding time, and nobody will look at them).
+LEAN_RECORD = RecordOptions(rays_every_n=0, memory_period_s=-1.0, scene_period_s=-1.0)
 
 _TOP_KEYS = {"name", "description", "base_seed", "trials", "laps", "algorithms", "lighting",
              "courses", "config", "blocks", "cell"}
@@ -368,10 +371,7 @@ def run_campaign_job(job: CampaignJob) -> dict[str, Any]:
     wall0 = time.perf_counter()
     try:
         cfg = loads_config(job.config_toml, "<campaign job>")
-        # A trial without a kept log records only what its metrics read: no rays, memory
-        # grids or operator scene (they cost encoding time and nobody will look at them).
-        record = RecordOptions() if job.log_path is not None else \
-            RecordOptions(rays_every_n=0, memory_period_s=-1.0, scene_period_s=-1.0)
+        record = RecordOptions() if job.log_path is not None else LEAN_RECORD
         spec = TrialSpecIn(course=t.course, policy=t.algorithm, lighting=t.lighting,
                            seed=t.seed, laps=job.laps,
                            log_path=None if job.log_path is None else Path(job.log_path),
