@@ -326,6 +326,7 @@ def trial_row(res: TrialResult, arm: str = "") -> dict[str, Any]:
         "tt_early_m": num(m.tt_early_m), "tt_final_m": num(m.tt_final_m),
         "contact_rate_early_hz": num(m.contact_rate_early_hz),
         "dwell_early_frac": num(m.dwell_early_frac),
+        "commanded_speed_mps": num(m.commanded_speed_mps),
         "wall_time_s": float(res.wall_time_s),
     }
 
