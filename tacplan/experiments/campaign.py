@@ -46,6 +46,7 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import resources
@@ -408,8 +409,8 @@ def trial_row_full(res: Any) -> dict[str, Any]:
 
 class Executor(Protocol):
     """Runs campaign jobs, yielding each job's row as it finishes (any order). Rows of a
-    trial that raised are failed rows (:func:`run_campaign_job`); an infrastructure failure
-    (a worker process died) raises TacplanError."""
+    trial that raised are failed rows (:func:`run_campaign_job`), and so are the rows of a
+    trial whose worker died (:func:`died_row`)."""
 
     name: str
     workers: int
@@ -419,13 +420,29 @@ class Executor(Protocol):
         ...
 
 
+def died_row(job: CampaignJob, detail: str) -> dict[str, Any]:
+    """The failed row of a trial whose worker process died under it (killed, crashed in
+    native code, out of memory): no metrics, ``error`` says so."""
+    row = _blank_row(job)
+    row.update(error=f"worker process died running this trial: {detail}")
+    return row
+
+
 @dataclass(slots=True)
 class LocalExecutor:
     """A local process pool (spawn context) of ``workers`` processes; ``workers = 1`` runs
     the trials in this process. At most ``2 × workers`` jobs are queued at a time, so a
-    killed campaign loses only the trials in flight."""
+    killed campaign loses only the trials in flight.
+
+    A worker that dies (a trial crashing in native code, the OOM killer) breaks the pool and
+    every trial in flight with it; the executor cannot tell which one did it, so it reruns
+    each of those trials alone in a fresh one-worker pool: the guilty one dies again and
+    becomes a failed row (:func:`died_row`), the others give their normal rows, and the
+    campaign goes on with a new pool. ``job_fn`` is the worker's entry point (a module-level
+    function; tests substitute one)."""
 
     workers: int = 2
+    job_fn: Callable[[CampaignJob], dict[str, Any]] = run_campaign_job
     name: str = field(default="local", init=False)
 
     def __post_init__(self) -> None:
@@ -436,26 +453,53 @@ class LocalExecutor:
         """Yield one row per job as each finishes."""
         if self.workers == 1 or len(jobs) <= 1:
             for job in jobs:
-                yield run_campaign_job(job)
+                yield self.job_fn(job)
             return
         ctx = multiprocessing.get_context("spawn")
         todo = list(jobs)[::-1]
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)),
-                                 mp_context=ctx) as pool:
-            running: dict[Any, CampaignJob] = {}
-            while todo or running:
-                while todo and len(running) < 2 * self.workers:
-                    job = todo.pop()
-                    running[pool.submit(run_campaign_job, job)] = job
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    job = running.pop(fut)
-                    try:
-                        row = fut.result()
-                    except Exception as exc:
-                        raise TacplanError(f"worker died running {job.trial.key}: "
-                                           f"{type(exc).__name__}: {exc}") from exc
-                    yield row
+        while todo:
+            suspects: list[CampaignJob] = []
+            with ProcessPoolExecutor(max_workers=min(self.workers, len(todo)),
+                                     mp_context=ctx) as pool:
+                running: dict[Any, CampaignJob] = {}
+                broken = False
+                while (todo and not broken) or running:
+                    while todo and not broken and len(running) < 2 * self.workers:
+                        job = todo.pop()
+                        try:
+                            running[pool.submit(self.job_fn, job)] = job
+                        except BrokenProcessPool:
+                            todo.append(job)
+                            broken = True
+                    if not running:
+                        break
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        job = running.pop(fut)
+                        try:
+                            row = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            suspects.append(job)
+                            continue
+                        except Exception as exc:
+                            row = died_row(job, f"{type(exc).__name__}: {exc}")
+                        yield row
+            if suspects:
+                log.warning("a worker died; rerunning its %d trial(s) one by one",
+                            len(suspects))
+            for job in sorted(suspects, key=lambda j: j.trial.order):
+                yield self._alone(job, ctx)
+
+    def _alone(self, job: CampaignJob, ctx: Any) -> dict[str, Any]:
+        """Run one job in a fresh one-worker pool; a worker death is this job's failed row."""
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+            try:
+                return pool.submit(self.job_fn, job).result()
+            except BrokenProcessPool as exc:
+                return died_row(job, f"BrokenProcessPool ({exc})")
+            except Exception as exc:
+                return died_row(job, f"{type(exc).__name__}: {exc}")
 
 
 @dataclass(slots=True)

@@ -192,6 +192,30 @@ def test_failing_trial_is_a_failed_row_and_the_campaign_goes_on(tmp_path, monkey
     assert rows[0]["order"] == "0" and rows[1]["order"] == "1"
 
 
+def die_on_m1_dark(job: C.CampaignJob) -> dict:
+    """A worker entry point whose process dies (no exception, no row) on one trial."""
+    if job.trial.algorithm == "m1" and job.trial.lighting == "dark":
+        os._exit(3)
+    return C.run_campaign_job(job)
+
+
+def test_a_trial_that_kills_its_worker_is_a_failed_row_and_the_others_run(tmp_path):
+    d = C.load_design(tiny_design(tmp_path, trials=1))
+    res = C.run_campaign(d, tmp_path / "out", C.LocalExecutor(2, job_fn=die_on_m1_dark))
+    rows = {(r["algorithm"], r["lighting"]): r for r in read(tmp_path / "out" / C.ROWS_CSV)}
+    assert len(rows) == 4 and res.ran == 4 and res.failed == 1
+    dead = rows["m1", "dark"]
+    assert dead["status"] == "failed" and "worker process died" in dead["error"]
+    assert all(r["status"] == "ok" for k, r in rows.items() if k != ("m1", "dark"))
+    # the others are the rows an in-process run gives (the same trials, the same metrics)
+    ref = C.run_campaign(d, tmp_path / "ref", C.LocalExecutor(1))
+    assert ref.failed == 0
+    for r in read(tmp_path / "ref" / C.ROWS_CSV):
+        k = (r["algorithm"], r["lighting"])
+        if k != ("m1", "dark"):
+            assert rows[k]["rate_of_advance_mps"] == r["rate_of_advance_mps"]
+
+
 def test_out_folder_of_another_design_or_not_resumed_is_refused_untouched(tmp_path):
     d = C.load_design(tiny_design(tmp_path, trials=1, algorithms=("m1",),
                                   lighting=("dark",)))
