@@ -21,6 +21,7 @@ import statistics
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 from tacplan.config import load_config
@@ -49,6 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--inflation", type=float, default=None, help="lethal inflation (m)")
     ap.add_argument("--turn", type=float, default=0.0, help="frontier turn_m_per_rad")
     ap.add_argument("--outward", type=float, default=0.0, help="frontier outward_per_m")
+    ap.add_argument("--wall-close", type=float, default=None,
+                    help="frontier wall_close_m (0: plain gain; default FrontierParams')")
+    ap.add_argument("--clearance", type=float, default=None, help="frontier clearance_m")
+    ap.add_argument("--switch", type=float, default=None,
+                    help="goal switch_ratio (inf: keep a goal until reached or gone)")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     args = ap.parse_args(argv)
@@ -58,9 +64,15 @@ def main(argv: list[str] | None = None) -> int:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             t0 = time.perf_counter()
             fp = FrontierParams(turn_m_per_rad=args.turn, outward_per_m=args.outward)
+            if args.clearance is not None:
+                fp = replace(fp, clearance_m=args.clearance)
+            if args.wall_close is not None:
+                fp = replace(fp, wall_close_m=args.wall_close)
             res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
                                             frontiers=fp, body_guard=args.guard,
-                                            inflation_m=args.inflation), cfg)
+                                            inflation_m=args.inflation,
+                                            **({} if args.switch is None else
+                                               {"switch_ratio": args.switch})), cfg)
             m = res.metrics
             row = {"course": course, "seed": seed, "end": res.end, "success": m.success,
                    "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,

@@ -188,6 +188,7 @@ class ExploreSpecIn:
     time_limit_s: float | None = None  # None: the course's
     frontiers: FrontierParams = field(default_factory=FrontierParams)
     body_guard: bool = False  # the body guard and active sensing (experimental, see below)
+    switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -208,6 +209,8 @@ class ExploreSpecIn:
         if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
                                                  self.inflation_m >= 0):
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
+        if not self.switch_ratio >= 1.0:  # inf: keep a goal until reached or gone
+            raise InputError(f"switch_ratio {self.switch_ratio}: must be >= 1")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
 
@@ -290,7 +293,8 @@ UNKNOWN_COST = 2.0
 
 def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: str | None,
                         params: FrontierParams, body_guard: bool = False,
-                        inflation_m: float | None = None) -> tuple[Stack, FrontierGoals]:
+                        inflation_m: float | None = None,
+                        switch_ratio: float = 1.3) -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
     (None: ``[layered] inflation_m``).
@@ -303,7 +307,7 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
     alg = algorithm(policy, gate)
     assert alg.planner is not None
     lc = config.layered
-    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m)
+    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m, switch_ratio=switch_ratio)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if inflation_m is None else inflation_m,
@@ -333,7 +337,8 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     margin = config.rays.horizon_m + 0.5
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
     stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
-                                       spec.body_guard, spec.inflation_m)
+                                       spec.body_guard, spec.inflation_m,
+                                       spec.switch_ratio)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",

@@ -21,7 +21,13 @@ When the start's cell is lethal (the robot stands within the inflation of a cont
 cells within the inflation radius of it are traversable (the robot can leave).
 
 **Information gain.** ``G`` (m²) is the area of UNKNOWN cells whose centres lie within
-``reach_m`` (the tentacle's reach) of the target — what a visit could confirm.
+``reach_m`` (the tentacle's reach) of the target — what a visit could confirm — and, with
+``wall_close_m > 0`` (the default), only those the arm could get to from the target: cells
+4-connected to the target's cell inside that disk without crossing a *wall cell*: an
+OCCUPIED cell, or an UNKNOWN one within ``wall_close_m`` of an OCCUPIED cell (centre to
+centre), which closes the gaps between the separate contacts along a touched wall. The
+unknown ground behind a touched wall is therefore no gain, and a frontier cell whose gain
+is below ``min_gain_m2`` is no target (it only borders a wall).
 
 **Score** (larger is better)::
 
@@ -72,6 +78,8 @@ class FrontierParams:
     clearance_m: float = 0.25
     turn_m_per_rad: float = 0.0
     outward_per_m: float = 0.0
+    wall_close_m: float = 0.1
+    min_gain_m2: float = 0.005
 
     def __post_init__(self) -> None:
         for name, ok in (("reach_m", self.reach_m > 0), ("tile_m", self.tile_m > 0),
@@ -79,7 +87,9 @@ class FrontierParams:
                          ("min_distance_m", self.min_distance_m >= 0),
                          ("d0_m", self.d0_m > 0), ("clearance_m", self.clearance_m >= 0),
                          ("turn_m_per_rad", self.turn_m_per_rad >= 0),
-                         ("outward_per_m", self.outward_per_m >= 0)):
+                         ("outward_per_m", self.outward_per_m >= 0),
+                         ("wall_close_m", self.wall_close_m >= 0),
+                         ("min_gain_m2", self.min_gain_m2 >= 0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and ok):
                 raise InputError(f"frontier {name} = {v!r}: out of range")
@@ -206,6 +216,35 @@ def information_gain(state: np.ndarray, geometry: GridGeometry, ix: np.ndarray,
     return out * geometry.resolution_m ** 2
 
 
+def reachable_gain(state: np.ndarray, geometry: GridGeometry, ix: np.ndarray,
+                   iy: np.ndarray, reach_m: float, wall_close_m: float) -> np.ndarray:
+    """Area (m²) of the UNKNOWN cells within ``reach_m`` of each cell ``(ix[k], iy[k])``
+    that are 4-connected to it inside that disk without crossing a wall cell (OCCUPIED, or
+    UNKNOWN within ``wall_close_m`` of an OCCUPIED cell; see the module docstring); 0 for
+    a cell that is itself a wall cell."""
+    st = np.asarray(state)
+    occupied = st == OCCUPIED
+    unknown = st == UNKNOWN
+    res = geometry.resolution_m
+    walls = occupied
+    if wall_close_m > 0 and occupied.any():
+        near = ndimage.distance_transform_edt(~occupied) * res <= wall_close_m + 1e-9 * res
+        walls = occupied | (near & unknown)
+    r = math.floor(reach_m / res)
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    disk = dx ** 2 + dy ** 2 <= (reach_m / res) ** 2
+    pad_unknown = np.pad(unknown, r, constant_values=False)
+    pad_walls = np.pad(walls, r, constant_values=True)
+    out = np.zeros(len(ix))
+    for k, (x, y) in enumerate(zip(np.asarray(ix), np.asarray(iy), strict=True)):
+        win = (slice(y, y + 2 * r + 1), slice(x, x + 2 * r + 1))
+        if pad_walls[y + r, x + r]:
+            continue
+        lab, _ = ndimage.label(disk & ~pad_walls[win])
+        out[k] = np.count_nonzero((lab == lab[r, r]) & pad_unknown[win])
+    return out * res ** 2
+
+
 def score(distance_m: np.ndarray | float, gain_m2: np.ndarray | float, d0_m: float):
     """The frontier utility ``U = G / (d0 + d)`` (m² per m; 0 where unreachable)."""
     d = np.asarray(distance_m, dtype=np.float64)
@@ -252,7 +291,15 @@ def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, f
     if pick.size == 0:
         return []
     tx, ty = ix[pick], iy[pick]
-    gain = information_gain(state, g, tx, ty, params.reach_m)
+    if params.wall_close_m > 0:
+        gain = reachable_gain(state, g, tx, ty, params.reach_m, params.wall_close_m)
+    else:
+        gain = information_gain(state, g, tx, ty, params.reach_m)
+    keep = gain >= params.min_gain_m2
+    if not keep.all():
+        pick, tx, ty, gain = pick[keep], tx[keep], ty[keep], gain[keep]
+        if pick.size == 0:
+            return []
     wx, wy = g.cell_centre(tx, ty)
     d_turn = dist[pick]
     if heading_rad is not None and params.turn_m_per_rad > 0:

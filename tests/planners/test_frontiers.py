@@ -214,3 +214,67 @@ def test_turn_penalty_and_outward_bias_rescore_as_documented():
     assert outward[0].x_m > here[0]  # away from where the robot entered
     with pytest.raises(InputError):
         FrontierParams(turn_m_per_rad=-1.0)
+
+
+def brute_reachable_gain(st, x0, y0, r_cells, grown):
+    """Flood fill from (x0, y0) over 4-neighbours inside the disk, not entering ``grown``."""
+    ny, nx = st.shape
+    walls = (st == OCCUPIED) | (grown & (st == UNKNOWN))
+    if walls[y0, x0]:
+        return 0
+    seen = {(x0, y0)}
+    todo = [(x0, y0)]
+    while todo:
+        x, y = todo.pop()
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            xx, yy = x + dx, y + dy
+            if ((xx, yy) in seen or not (0 <= xx < nx and 0 <= yy < ny) or walls[yy, xx]
+                    or (xx - x0) ** 2 + (yy - y0) ** 2 > r_cells ** 2):
+                continue
+            seen.add((xx, yy))
+            todo.append((xx, yy))
+    return sum(1 for x, y in seen if st[y, x] == UNKNOWN)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reachable_gain_equals_flood_fill(seed):
+    from scipy import ndimage
+
+    from tacplan.planners.frontiers import reachable_gain
+    rng = np.random.default_rng(seed)
+    st = rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], dtype=np.int8), size=(25, 30),
+                    p=[0.5, 0.05, 0.45])
+    g = GridGeometry(0.05, 0.0, 0.0, 30, 25)
+    ix = rng.integers(0, 30, 12)
+    iy = rng.integers(0, 25, 12)
+    got = reachable_gain(st, g, ix, iy, 0.3, 0.05)
+    grown = ndimage.distance_transform_edt(st != OCCUPIED) * 0.05 <= 0.05 + 1e-12
+    for k in range(12):
+        n = brute_reachable_gain(st, int(ix[k]), int(iy[k]), 0.3 / 0.05, grown)
+        assert got[k] == pytest.approx(n * 0.05 ** 2)
+    assert np.all(got <= information_gain(st, g, ix, iy, 0.3) + 1e-12)
+
+
+def walled_corridor():
+    """A corridor known up to x = 1 m whose north wall (y = 1) was touched every 0.15 m;
+    the ground behind that wall and past the open end is unknown."""
+    g = GridGeometry(0.05, 0.0, 0.0, 60, 30)
+    st = np.full(g.shape, UNKNOWN, dtype=np.int8)
+    st[1:20, 0:20] = FREE
+    st[0, 0:20] = OCCUPIED
+    st[20, 0:20:3] = OCCUPIED  # separate contacts along the wall, gaps of 0.1 m
+    return g, st
+
+
+def test_a_frontier_behind_a_touched_wall_is_never_chosen():
+    g, st = walled_corridor()
+    field = CostField(g, st, params=CostParams(inflation_m=0.0, unknown_policy="cost",
+                                               unknown_cost=2.0))
+    here = (0.5, 0.5)
+    # no clearance asked: cells in the gaps between the contacts are candidate targets
+    found = find_frontiers(st, field, here, FrontierParams(clearance_m=0.0))
+    assert found and all(f.x_m > 0.85 for f in found)  # only the open end
+    assert found[0].gain_m2 > 0.05
+    # the plain gain (wall_close_m = 0) counts the ground behind the wall: the test can fail
+    plain = find_frontiers(st, field, here, FrontierParams(clearance_m=0.0, wall_close_m=0.0))
+    assert any(f.x_m < 0.85 for f in plain)
