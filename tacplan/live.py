@@ -55,6 +55,8 @@ from tacplan.errors import InputError
 from tacplan.types import Contact, Path, Pose2, SpeedLimit
 
 FRAME_ID = "odom"
+#: The robot's body frame, published in ``odom`` on ``/tf``.
+BODY_FRAME_ID = "base_link"
 FOXGLOVE_UINT8 = 1  # foxglove.NumericType.UINT8
 
 # ----------------------------------------------------------------------------- options
@@ -181,6 +183,9 @@ SCENE_UPDATE_SCHEMA = _o(
     deletions=_arr(_o("foxglove.SceneEntityDeletion", timestamp=_TIME, type=_INT, id=_STR)),
     entities=_arr(_ENTITY))
 POSE_IN_FRAME_SCHEMA = _o("foxglove.PoseInFrame", timestamp=_TIME, frame_id=_STR, pose=_POSE)
+FRAME_TRANSFORM_SCHEMA = _o("foxglove.FrameTransform", timestamp=_TIME,
+                            parent_frame_id=_STR, child_frame_id=_STR, translation=_VEC3,
+                            rotation=_QUAT)
 POSES_IN_FRAME_SCHEMA = _o("foxglove.PosesInFrame", timestamp=_TIME, frame_id=_STR,
                            poses=_arr(_POSE))
 
@@ -192,6 +197,7 @@ SCENE_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/scene/contacts": ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
     "/scene/frontiers": ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
     "/pose": ("foxglove.PoseInFrame", POSE_IN_FRAME_SCHEMA),
+    "/tf": ("foxglove.FrameTransform", FRAME_TRANSFORM_SCHEMA),
     "/global_path": ("foxglove.PosesInFrame", POSES_IN_FRAME_SCHEMA),
 }
 
@@ -267,6 +273,15 @@ def pose_in_frame(t_s: float, pose: Pose2) -> dict[str, Any]:
     """``/pose``: a ``foxglove.PoseInFrame``."""
     return {"timestamp": stamp(t_s), "frame_id": FRAME_ID,
             "pose": _pose(pose.x_m, pose.y_m, pose.yaw_rad)}
+
+
+def frame_transform(t_s: float, pose: Pose2) -> dict[str, Any]:
+    """``/tf``: the body frame :data:`BODY_FRAME_ID` in the ``odom`` frame, a
+    ``foxglove.FrameTransform`` (so the 3D panel can follow the robot)."""
+    p = _pose(pose.x_m, pose.y_m, pose.yaw_rad)
+    return {"timestamp": stamp(t_s), "parent_frame_id": FRAME_ID,
+            "child_frame_id": BODY_FRAME_ID, "translation": p["position"],
+            "rotation": p["orientation"]}
 
 
 def poses_in_frame(t_s: float, points: np.ndarray) -> dict[str, Any]:
@@ -362,7 +377,7 @@ class OperatorView:
     def robot(self, t_s: float, pose: Pose2, length_m: float, width_m: float,
               mount_xy: tuple[float, float], tip_xy: tuple[float, float],
               body_contact: bool = False, limit: SpeedLimit | None = None) -> bool:
-        """Publish ``/scene/robot``, ``/pose`` and the buffered contacts if :meth:`due`;
+        """Publish ``/scene/robot``, ``/pose``, ``/tf`` and the buffered contacts if :meth:`due`;
         returns whether it did."""
         if not self.due(t_s):
             return False
@@ -372,6 +387,7 @@ class OperatorView:
         self._record("/scene/robot", t_s, robot_scene(t_s, pose, length_m, width_m,
                                                       mount_xy, tip_xy, body_contact, limit))
         self._record("/pose", t_s, pose_in_frame(t_s, pose))
+        self._record("/tf", t_s, frame_transform(t_s, pose))
         if self._pending:
             self._record("/scene/contacts", t_s,
                          contacts_scene(t_s, self._batches, self._pending))

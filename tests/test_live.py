@@ -53,7 +53,7 @@ from tacplan.types import Contact, Path, Pose2, SpeedLimit
 # a handshake offering only the older name "foxglove.websocket.v1"; offer both, expect the SDK's.
 SUBPROTOCOL = "foxglove.sdk.v1"
 OFFER = ["foxglove.websocket.v1", SUBPROTOCOL]
-WATCH = ("/occupancy", "/pose", "/global_path", "/scene/robot", "/scene/contacts",
+WATCH = ("/occupancy", "/pose", "/tf", "/global_path", "/scene/robot", "/scene/contacts",
          "/scene/frontiers")
 NEED = 3  # frames wanted on each watched channel
 SUBSCRIBE_DELAY_S = 0.2
@@ -297,7 +297,11 @@ def test_memory_recorder_alone_serves_live_and_keeps_the_operator_topics():
         for m in msgs:
             jsonschema.validate(m, schema)
     # scene and pose due every 0.1 s of run time: ticks 0, 9, 17, 25 of 1/83 s
-    assert data.count("/pose") == data.count("/scene/robot") == 4
+    assert data.count("/pose") == data.count("/scene/robot") == data.count("/tf") == 4
+    tf = data.messages["/tf"][-1]  # the body frame in odom at the last scene (tick 25)
+    assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("odom", "base_link")
+    assert tf["translation"]["x"] == pytest.approx(0.25)
+    assert 2 * math.atan2(tf["rotation"]["z"], tf["rotation"]["w"]) == pytest.approx(0.5)
     # every contact drawn once, in the batches flushed with the robot scene
     drawn = sum(len(m["entities"][0]["spheres"]) for m in data.messages["/scene/contacts"])
     assert drawn == data.count("/contacts") == 26
@@ -307,6 +311,7 @@ def test_memory_recorder_alone_serves_live_and_keeps_the_operator_topics():
 
 # Which foxglove-sdk message class a JSON field holds, by field name (not by our schemas).
 _FIELD_CLASS = {"timestamp": "Timestamp", "lifetime": "Duration", "pose": "Pose",
+                "translation": "Vector3", "rotation": "Quaternion",
                 "poses": "Pose", "position": "Vector3", "orientation": "Quaternion",
                 "size": "Vector3", "points": "Point3", "color": "Color", "colors": "Color",
                 "cell_size": "Vector2", "fields": "PackedElementField",
