@@ -55,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clearance", type=float, default=None, help="frontier clearance_m")
     ap.add_argument("--switch", type=float, default=None,
                     help="goal switch_ratio (inf: keep a goal until reached or gone)")
+    ap.add_argument("--pivot", action="store_true", help="ExploreSpecIn.pivot_guard on")
+    ap.add_argument("--commit", action="store_true", help="ExploreSpecIn.commit on")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     args = ap.parse_args(argv)
@@ -71,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
                                             frontiers=fp, body_guard=args.guard,
                                             inflation_m=args.inflation,
+                                            pivot_guard=args.pivot, commit=args.commit,
                                             **({} if args.switch is None else
                                                {"switch_ratio": args.switch})), cfg)
             m = res.metrics

@@ -401,9 +401,14 @@ class Stack:
 
     def __init__(self, config: Config, world: WorldModel, policy: LocalPolicy,
                  guide: PathGuide | None, global_layer: GlobalLayer | None = None,
-                 gate: SpeedGate | None = None, guard: BodyGuard | None = None) -> None:
+                 gate: SpeedGate | None = None, guard: BodyGuard | None = None,
+                 pivot: BodyGuard | None = None) -> None:
         self.config = config
         self.guard = guard
+        self.pivot = pivot
+        self._pivot_sign = 0.0
+        self._pivot_t_s = -math.inf
+        self._pivot_back_until = -math.inf
         self.world = world
         self.policy = policy
         self.guide = guide
@@ -511,6 +516,8 @@ class Stack:
                     limit = SpeedLimit(cap, gate_res.limit.source, gate_res.limit.reason)
                     command = Command(min(command.v_mps, cap), command.omega_radps,
                                       command.tentacle)
+            if self.pivot is not None:
+                command = self._pivot_turn(state, command)
             if self.guard is not None:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps)
@@ -534,6 +541,53 @@ class Stack:
         return TickResult(command, update, rays, guidance, decision, limit, fault,
                           time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex,
                           guard_res)
+
+    #: A command slower than this (m/s) that turns is a turn in place for :meth:`_pivot_turn`.
+    PIVOT_V_MPS = 0.02
+    #: A turn in place keeps its direction while the pivots follow each other this closely (s).
+    PIVOT_HOLD_S = 0.5
+    #: Back-off of a turn in place that would swing the body into a touched cell (m/s, s).
+    PIVOT_BACK_V_MPS = 0.06
+    PIVOT_BACK_S = 0.5
+
+    def _pivot_turn(self, state: RobotState, command: Command) -> Command:
+        """Turns in place (explore): keep one direction, and never swing into a touched cell.
+
+        A command with ``v < PIVOT_V_MPS`` and ``ω ≠ 0`` keeps the direction of the turn in
+        place before it while they follow within ``PIVOT_HOLD_S`` (the reactive choice may
+        flip between two headings half a turn apart: the body then stands still). Its swept
+        body (``self.pivot``'s check, OCCUPIED cells only) must not meet a touched cell; else
+        the other direction is taken when that one is clear, else the body backs off straight
+        at ``PIVOT_BACK_V_MPS`` for ``PIVOT_BACK_S`` when that is clear (room to turn)."""
+        t = state.t_s
+        pivot = self.pivot
+        assert pivot is not None
+        if t < self._pivot_back_until:
+            back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
+                               state.omega_radps)
+            if back.occupied == 0:
+                return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
+            self._pivot_back_until = -math.inf
+        if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
+            self._pivot_sign = 0.0
+            return command
+        w = abs(command.omega_radps)
+        sign = math.copysign(1.0, command.omega_radps)
+        if self._pivot_sign and t - self._pivot_t_s <= self.PIVOT_HOLD_S:
+            sign = self._pivot_sign
+        self._pivot_t_s = t
+        for sg in (sign, -sign):
+            c = pivot.check(state.odom, command.v_mps, sg * w, state.v_mps, state.omega_radps)
+            if c.occupied == 0:
+                self._pivot_sign = sg
+                return Command(command.v_mps, sg * w, command.tentacle)
+        back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
+                           state.omega_radps)
+        if back.occupied == 0:
+            self._pivot_back_until = t + self.PIVOT_BACK_S
+            return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
+        self._pivot_sign = sign
+        return Command(command.v_mps, sign * w, command.tentacle)
 
     def _sense(self, pose, decision: Decision, guard: GuardResult) -> TentacleCommand:
         """Active sensing with the body guard on: the tentacle's sweep aimed where the body

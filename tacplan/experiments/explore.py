@@ -51,7 +51,7 @@ from tacplan.experiments.trial import (
     trial_spec,
 )
 from tacplan.live import LiveOptions
-from tacplan.local.body_guard import BodyGuard
+from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
@@ -65,6 +65,8 @@ from tacplan.planners.frontiers import (
     FrontierParams,
     distance_field,
     find_frontiers,
+    frontier_mask,
+    reachable_gain,
 )
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.geometry import point_in_polygon
@@ -94,8 +96,9 @@ class FrontierGoals:
     def __init__(self, world: WorldModel, params: FrontierParams | None = None, *,
                  reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 30.0,
-                 min_interval_s: float = 0.5) -> None:
+                 min_interval_s: float = 0.5, commit: bool = False) -> None:
         self.world = world
+        self.commit = commit
         self.params = params if params is not None else FrontierParams()
         self.reach_m = reach_m
         self.period_s = period_s
@@ -123,6 +126,25 @@ class FrontierGoals:
         self._ban(goal)
         if goal == self._goal:
             self._goal = None
+
+    def _still_frontier(self, state: np.ndarray, goal: tuple[float, float]) -> bool:
+        """Whether a frontier cell with reachable gain lies within ``keep_m`` of ``goal``."""
+        g = self.world.geometry
+        r = math.ceil(self.keep_m / g.resolution_m)
+        ix, iy = g.world_to_cell(np.array([goal[0]]), np.array([goal[1]]))
+        ix, iy = int(ix[0]), int(iy[0])
+        y0, x0 = max(iy - r - 1, 0), max(ix - r - 1, 0)
+        sub = state[y0:iy + r + 2, x0:ix + r + 2]
+        jy, jx = np.nonzero(frontier_mask(sub))
+        jy, jx = jy + y0, jx + x0
+        ok = (jx - ix) ** 2 + (jy - iy) ** 2 <= (self.keep_m / g.resolution_m) ** 2
+        if not ok.any():
+            return False
+        p = self.params
+        if p.wall_close_m <= 0:
+            return True
+        gain = reachable_gain(state, g, jx[ok], jy[ok], p.reach_m, p.wall_close_m)
+        return bool((gain >= p.min_gain_m2).any())
 
     def _ban(self, goal: tuple[float, float]) -> None:
         self._bans.append((goal[0], goal[1], self._t_s + self.ban_s))
@@ -164,6 +186,8 @@ class FrontierGoals:
         best = found[0]
         g = self._goal
         if keep and g is not None:
+            if self.commit and self._still_frontier(state, g):
+                return  # committed: kept until reached, gone, failed or timed out
             near = [f for f in found if math.hypot(f.x_m - g[0], f.y_m - g[1]) <= self.keep_m]
             if near and best.score < self.switch_ratio * max(f.score for f in near):
                 return  # the current goal is still a frontier and about as good
@@ -189,6 +213,8 @@ class ExploreSpecIn:
     frontiers: FrontierParams = field(default_factory=FrontierParams)
     body_guard: bool = False  # the body guard and active sensing (experimental, see below)
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
+    pivot_guard: bool = False  # turns in place keep a direction, never swing into a contact
+    commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -294,7 +320,9 @@ UNKNOWN_COST = 2.0
 def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: str | None,
                         params: FrontierParams, body_guard: bool = False,
                         inflation_m: float | None = None,
-                        switch_ratio: float = 1.3) -> tuple[Stack, FrontierGoals]:
+                        switch_ratio: float = 1.3,
+                        pivot_guard: bool = False,
+                        commit: bool = False) -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
     (None: ``[layered] inflation_m``).
@@ -307,7 +335,8 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
     alg = algorithm(policy, gate)
     assert alg.planner is not None
     lc = config.layered
-    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m, switch_ratio=switch_ratio)
+    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m, switch_ratio=switch_ratio,
+                          commit=commit)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if inflation_m is None else inflation_m,
@@ -319,8 +348,11 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
     guard = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
                       (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m,
                       math.radians(100.0)) if body_guard else None
+    pivot = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
+                      GuardParams(margin_m=0.02, hold_s=0.4)) if pivot_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj, guard), goals
+                 gate_obj, guard, pivot), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,
@@ -338,7 +370,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
     stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
                                        spec.body_guard, spec.inflation_m,
-                                       spec.switch_ratio)
+                                       spec.switch_ratio, spec.pivot_guard, spec.commit)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",

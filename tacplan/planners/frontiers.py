@@ -22,12 +22,13 @@ cells within the inflation radius of it are traversable (the robot can leave).
 
 **Information gain.** ``G`` (m²) is the area of UNKNOWN cells whose centres lie within
 ``reach_m`` (the tentacle's reach) of the target — what a visit could confirm — and, with
-``wall_close_m > 0`` (the default), only those the arm could get to from the target: cells
-4-connected to the target's cell inside that disk without crossing a *wall cell*: an
-OCCUPIED cell, or an UNKNOWN one within ``wall_close_m`` of an OCCUPIED cell (centre to
-centre), which closes the gaps between the separate contacts along a touched wall. The
-unknown ground behind a touched wall is therefore no gain, and a frontier cell whose gain
-is below ``min_gain_m2`` is no target (it only borders a wall).
+``wall_close_m > 0`` (off by default, see :class:`FrontierParams`), only those the arm
+could get to from the target: cells 4-connected to the target's cell inside that disk
+without crossing a *wall cell*: an OCCUPIED cell, or an UNKNOWN one within
+``wall_close_m`` of an OCCUPIED cell (centre to centre), which closes the gaps between the
+separate contacts along a touched wall. The unknown ground behind a touched wall is then
+no gain, and a frontier cell whose gain is below ``min_gain_m2`` is no target (it only
+borders a wall).
 
 **Score** (larger is better)::
 
@@ -78,7 +79,10 @@ class FrontierParams:
     clearance_m: float = 0.25
     turn_m_per_rad: float = 0.0
     outward_per_m: float = 0.0
-    wall_close_m: float = 0.1
+    # 0.1 keeps frontiers behind touched walls out, but measured (bench/bench_explore.py,
+    # seeds 0-4) it moved room-clutter 0/5 -> 1/5, dogleg-rubble 1/5 -> 0/5 and
+    # maze-deadend 4/5 -> 0/5 (the maze's wall ends are then met at speed): off by default
+    wall_close_m: float = 0.0
     min_gain_m2: float = 0.005
 
     def __post_init__(self) -> None:

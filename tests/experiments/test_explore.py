@@ -101,3 +101,38 @@ def test_explore_maze_reaches_the_egress():
 def test_explore_reaches_the_egress(name):
     res = _trial(name, 0, 40.0)
     assert res.end == "egress" and res.metrics.success
+
+
+def _patch_world():
+    course = load_course("maze-deadend")
+    world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
+    s = course.start
+    world.mark_footprint(Pose2(s.x_m, s.y_m, s.yaw_rad))
+    g = world.geometry
+    jy, jx = np.mgrid[:g.ny, :g.nx]
+    cx, cy = g.cell_centre(jx.ravel(), jy.ravel())
+    world.mark_free(np.flatnonzero((cx > 0.2) & (cx < 1.6) & (cy > 0.2) & (cy < 0.8)), -3.0)
+    return world, cx, cy
+
+
+def test_committed_goal_is_kept_until_no_longer_a_frontier():
+    world, cx, cy = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    committed = FrontierGoals(world, commit=True, switch_ratio=1.0)
+    eager = FrontierGoals(world, commit=False, switch_ratio=1.0)  # any better one wins
+    here, there = (0.45, 0.5), (1.4, 0.5)
+    g = committed.goal(*here, 0.0, 0.0, field)
+    assert g is not None and eager.goal(*here, 0.0, 0.0, field) == g
+    # the robot moved elsewhere: a re-choice (period_s later) prefers another frontier ...
+    g_eager = eager.goal(*there, 0.0, 2.5, field)
+    assert g_eager is not None and g_eager != g  # (so the scenario can tell them apart)
+    # ... but the committed goal is still a frontier: kept
+    assert committed.goal(*there, 0.0, 2.5, field) == g
+    # the ground around it becomes known: no longer a frontier, another goal is chosen
+    near = np.hypot(cx - g[0], cy - g[1]) <= committed.keep_m + 0.15
+    world.mark_free(np.flatnonzero(near), -3.0)
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    g2 = committed.goal(*there, 0.0, 5.0, field)
+    assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > committed.keep_m

@@ -272,7 +272,7 @@ def test_a_frontier_behind_a_touched_wall_is_never_chosen():
                                                unknown_cost=2.0))
     here = (0.5, 0.5)
     # no clearance asked: cells in the gaps between the contacts are candidate targets
-    found = find_frontiers(st, field, here, FrontierParams(clearance_m=0.0))
+    found = find_frontiers(st, field, here, FrontierParams(clearance_m=0.0, wall_close_m=0.1))
     assert found and all(f.x_m > 0.85 for f in found)  # only the open end
     assert found[0].gain_m2 > 0.05
     # the plain gain (wall_close_m = 0) counts the ground behind the wall: the test can fail
