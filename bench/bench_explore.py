@@ -57,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="goal switch_ratio (inf: keep a goal until reached or gone)")
     ap.add_argument("--pivot", action="store_true", help="ExploreSpecIn.pivot_guard on")
     ap.add_argument("--commit", action="store_true", help="ExploreSpecIn.commit on")
+    ap.add_argument("--lean", action="store_true", help="ExploreSpecIn.sense_lean on")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     args = ap.parse_args(argv)
@@ -74,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
                                             frontiers=fp, body_guard=args.guard,
                                             inflation_m=args.inflation,
                                             pivot_guard=args.pivot, commit=args.commit,
+                                            sense_lean=args.lean,
                                             **({} if args.switch is None else
                                                {"switch_ratio": args.switch})), cfg)
             m = res.metrics

@@ -402,8 +402,9 @@ class Stack:
     def __init__(self, config: Config, world: WorldModel, policy: LocalPolicy,
                  guide: PathGuide | None, global_layer: GlobalLayer | None = None,
                  gate: SpeedGate | None = None, guard: BodyGuard | None = None,
-                 pivot: BodyGuard | None = None) -> None:
+                 pivot: BodyGuard | None = None, sense_lean: bool = False) -> None:
         self.config = config
+        self.sense_lean = sense_lean
         self.guard = guard
         self.pivot = pivot
         self._pivot_sign = 0.0
@@ -518,6 +519,9 @@ class Stack:
                                       command.tentacle)
             if self.pivot is not None:
                 command = self._pivot_turn(state, command)
+            if self.sense_lean and self.guard is None:
+                command = Command(command.v_mps, command.omega_radps,
+                                  self.lean_sweep(decision.rel_heading_rad))
             if self.guard is not None:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps)
@@ -588,6 +592,21 @@ class Stack:
             return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
         self._pivot_sign = sign
         return Command(command.v_mps, sign * w, command.tentacle)
+
+    #: :meth:`lean_sweep`: the sweep centre leans this share of the turn, at most LEAN_MAX.
+    LEAN_GAIN = 0.6
+    LEAN_MAX_RAD = math.radians(45.0)
+
+    @classmethod
+    def lean_sweep(cls, rel_heading_rad: float) -> TentacleCommand:
+        """The sweep leaned toward the turn (explore): the centre at ``LEAN_GAIN`` of the
+        chosen heading relative to the body (at most ``LEAN_MAX_RAD``), so the arm probes
+        where the front corner is about to swing; the amplitude is the usual 60°, less what
+        would pass the joint's ±100°."""
+        rel = rel_heading_rad if math.isfinite(rel_heading_rad) else 0.0
+        centre = min(max(cls.LEAN_GAIN * rel, -cls.LEAN_MAX_RAD), cls.LEAN_MAX_RAD)
+        amp = min(math.radians(60.0), math.radians(100.0) - abs(centre))
+        return TentacleCommand(SweepMode.SWEEP, amp, 1.0, centre)
 
     def _sense(self, pose, decision: Decision, guard: GuardResult) -> TentacleCommand:
         """Active sensing with the body guard on: the tentacle's sweep aimed where the body

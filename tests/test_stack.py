@@ -556,3 +556,62 @@ def test_closed_loop_one_lap_no_fault(policy, caplog):
     assert r.metrics.success and r.metrics.repetitions >= 1
     assert r.metrics.faults == {} or sum(r.metrics.faults.values()) == 0
     assert "failed" not in caplog.text  # no tick failed closed, no replan request failed
+
+
+def _pivot_stack(monkeypatch, w: float):
+    from tacplan.local.body_guard import BodyGuard, GuardParams
+    stack = make_stack("layered-dstar")
+    rc, tc = DEFAULT.robot, DEFAULT.tentacle
+    stack.pivot = BodyGuard(stack.world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                            (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
+                            GuardParams(margin_m=0.02, hold_s=0.4))
+    monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.0, w))
+    return stack
+
+
+def _touch(stack: Stack, body_xy: tuple[float, float]) -> None:
+    """Mark the cell at body-frame ``body_xy`` (of the start pose) OCCUPIED."""
+    s = COURSE.start
+    c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+    x = s.x_m + c * body_xy[0] - sn * body_xy[1]
+    y = s.y_m + sn * body_xy[0] + c * body_xy[1]
+    g = stack.world.geometry
+    ix, iy = g.world_to_cell(np.array([x]), np.array([y]))
+    stack.world.occupancy.add(np.array([int(iy[0]) * g.nx + int(ix[0])]), 4.0)
+
+
+def test_pivot_guard_turns_the_clear_way_or_backs_off(monkeypatch):
+    stack = _pivot_stack(monkeypatch, W_MAX)
+    assert step(stack, 1).command.omega_radps == W_MAX  # nothing touched: as wanted
+    stack = _pivot_stack(monkeypatch, W_MAX)
+    _touch(stack, (0.2, 0.175))  # left of the front-left corner: a left turn swings into it
+    res = step(stack, 1)
+    assert res.command.omega_radps == -W_MAX and res.command.v_mps == 0.0
+    _touch(stack, (-0.19, 0.175))  # left of the rear-left corner: a right turn swings into it
+    res = step(stack, 2)
+    assert res.command.v_mps < 0 and res.command.omega_radps == 0.0  # room first
+    assert step(stack, 3).command.v_mps < 0  # the back-off lasts PIVOT_BACK_S
+
+
+def test_pivot_guard_keeps_the_turn_direction(monkeypatch):
+    stack = _pivot_stack(monkeypatch, W_MAX)
+    ws = [step(stack, 1).command.omega_radps]
+    monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.0, -W_MAX))
+    ws.append(step(stack, 2).command.omega_radps)  # the choice flips: the turn goes on
+    assert ws == [W_MAX, W_MAX]
+    k = 3 + math.ceil(Stack.PIVOT_HOLD_S / DT)
+    monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
+    step(stack, k)  # driving on ends the turn in place
+    monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.0, -W_MAX))
+    assert step(stack, k + 1).command.omega_radps == -W_MAX
+
+
+@pytest.mark.parametrize("rel_deg", [-180.0, -90.0, -20.0, 0.0, 10.0, 75.0, 179.0])
+def test_lean_sweep_leans_toward_the_turn_within_the_joint(rel_deg):
+    tc = Stack.lean_sweep(math.radians(rel_deg))
+    assert math.copysign(1.0, tc.centre_rad) == math.copysign(1.0, rel_deg) or rel_deg == 0
+    assert abs(tc.centre_rad) == pytest.approx(min(0.6 * abs(math.radians(rel_deg)),
+                                                   math.radians(45.0)))
+    assert abs(tc.centre_rad) + tc.amplitude_rad <= math.radians(100.0) + 1e-12
+    assert tc.amplitude_rad == pytest.approx(min(math.radians(60.0),
+                                                 math.radians(100.0) - abs(tc.centre_rad)))

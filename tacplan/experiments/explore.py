@@ -215,6 +215,7 @@ class ExploreSpecIn:
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
     pivot_guard: bool = False  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
+    sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -322,7 +323,8 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
                         inflation_m: float | None = None,
                         switch_ratio: float = 1.3,
                         pivot_guard: bool = False,
-                        commit: bool = False) -> tuple[Stack, FrontierGoals]:
+                        commit: bool = False,
+                        sense_lean: bool = False) -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
     (None: ``[layered] inflation_m``).
@@ -352,7 +354,7 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
                       (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
                       GuardParams(margin_m=0.02, hold_s=0.4)) if pivot_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj, guard, pivot), goals
+                 gate_obj, guard, pivot, sense_lean), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,
@@ -370,7 +372,8 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
     stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
                                        spec.body_guard, spec.inflation_m,
-                                       spec.switch_ratio, spec.pivot_guard, spec.commit)
+                                       spec.switch_ratio, spec.pivot_guard, spec.commit,
+                                       spec.sense_lean)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",
