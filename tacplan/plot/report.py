@@ -232,7 +232,7 @@ def validity_figure(pv: Sequence[stats.PredictiveValidity], df: pd.DataFrame) ->
     fig.legend(handles, labels, loc="lower center", ncols=len(preds), fontsize=8,
                bbox_to_anchor=(0.62, -0.06))
     fig.suptitle("Figure 10. Predictive validity of Tactile Traversability (early = first "
-                 "25 % of a trial; dashed: chance)")
+                 "25 % of the time limit; dashed: chance)")
     return png_bytes(fig)
 
 
