@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pivot", action="store_true", help="ExploreSpecIn.pivot_guard on")
     ap.add_argument("--commit", action="store_true", help="ExploreSpecIn.commit on")
     ap.add_argument("--lean", action="store_true", help="ExploreSpecIn.sense_lean on")
+    ap.add_argument("--mid-arm", type=float, nargs=2, default=None,
+                    metavar=("BEND_RAD", "FRAC"), help="ExploreSpecIn.mid_arm")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     args = ap.parse_args(argv)
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
                                             inflation_m=args.inflation,
                                             pivot_guard=args.pivot, commit=args.commit,
                                             sense_lean=args.lean,
+                                            mid_arm=None if args.mid_arm is None else
+                                            tuple(args.mid_arm),
                                             **({} if args.switch is None else
                                                {"switch_ratio": args.switch})), cfg)
             m = res.metrics

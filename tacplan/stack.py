@@ -43,6 +43,7 @@ from tacplan.local.protocol import (
     PolicyInput,
     make_policy,
 )
+from tacplan.maps.kinematics import TentacleKinematics
 from tacplan.maps.occupancy import classify
 from tacplan.maps.polyline import Polyline
 from tacplan.maps.world import RayEval, UpdateReport, WorldModel
@@ -402,14 +403,18 @@ class Stack:
     def __init__(self, config: Config, world: WorldModel, policy: LocalPolicy,
                  guide: PathGuide | None, global_layer: GlobalLayer | None = None,
                  gate: SpeedGate | None = None, guard: BodyGuard | None = None,
-                 pivot: BodyGuard | None = None, sense_lean: bool = False) -> None:
+                 pivot: BodyGuard | None = None, sense_lean: bool = False,
+                 mid_arm: tuple[float, float] | None = None) -> None:
         self.config = config
+        self.mid_arm = mid_arm
+        self._kin = TentacleKinematics(config.tentacle)
         self.sense_lean = sense_lean
         self.guard = guard
         self.pivot = pivot
         self._pivot_sign = 0.0
         self._pivot_t_s = -math.inf
         self._pivot_back_until = -math.inf
+        self._pivot_blocked: set[float] = set()
         self.world = world
         self.policy = policy
         self.guide = guide
@@ -470,6 +475,8 @@ class Stack:
         try:
             pose = state.odom
             update = self.world.update(pose, samples)
+            if self.mid_arm is not None and samples:
+                self._mark_mid_arm(state.t_s, pose, samples)
             if not samples:
                 self.world.advance(state.t_s)
             rays = self.world.evaluate_rays(pose, state.t_s)
@@ -546,6 +553,25 @@ class Stack:
                           time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex,
                           guard_res)
 
+    def _mark_mid_arm(self, t_s: float, pose, samples: list[TactileSample]) -> None:
+        """Mid-arm contacts as touched cells (explore, ``mid_arm = (bend_min_rad, frac)``):
+        a sample bent by at least ``bend_min_rad`` with the tip force below the contact
+        threshold met something along the arm (a corner inside its reach); the point of the
+        bent arm at ``frac`` of its length is added as a contact (occupancy and memory)."""
+        assert self.mid_arm is not None
+        bend_min, frac = self.mid_arm
+        f_min = self.config.terrain.contact_force_n
+        s = np.array([frac * self.config.tentacle.arm_length_m])
+        xs, ys = [], []
+        for smp in samples:
+            if abs(smp.bend_rad) >= bend_min and smp.fsr_n < f_min:
+                rx, ry = self._kin.arm_points_robot(smp.joint_rad, smp.bend_rad, s)
+                wx, wy = pose.to_world(float(rx[0]), float(ry[0]))
+                xs.append(wx)
+                ys.append(wy)
+        if xs:
+            self.world.add_contact_points(t_s, np.array(xs), np.array(ys))
+
     #: A command slower than this (m/s) that turns is a turn in place for :meth:`_pivot_turn`.
     PIVOT_V_MPS = 0.02
     #: A turn in place keeps its direction while the pivots follow each other this closely (s).
@@ -561,8 +587,9 @@ class Stack:
         place before it while they follow within ``PIVOT_HOLD_S`` (the reactive choice may
         flip between two headings half a turn apart: the body then stands still). Its swept
         body (``self.pivot``'s check, OCCUPIED cells only) must not meet a touched cell; else
-        the other direction is taken when that one is clear, else the body backs off straight
-        at ``PIVOT_BACK_V_MPS`` for ``PIVOT_BACK_S`` when that is clear (room to turn)."""
+        the other direction is taken when that one is clear, and once both were blocked in one
+        turn the body backs off straight at ``PIVOT_BACK_V_MPS`` for ``PIVOT_BACK_S`` when
+        that is clear (room to turn; no see-saw between two blocked directions)."""
         t = state.t_s
         pivot = self.pivot
         assert pivot is not None
@@ -574,21 +601,29 @@ class Stack:
             self._pivot_back_until = -math.inf
         if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
             self._pivot_sign = 0.0
+            self._pivot_blocked = set()
             return command
         w = abs(command.omega_radps)
         sign = math.copysign(1.0, command.omega_radps)
         if self._pivot_sign and t - self._pivot_t_s <= self.PIVOT_HOLD_S:
             sign = self._pivot_sign
+        else:
+            self._pivot_blocked = set()
         self._pivot_t_s = t
         for sg in (sign, -sign):
+            if sg in self._pivot_blocked:
+                continue
             c = pivot.check(state.odom, command.v_mps, sg * w, state.v_mps, state.omega_radps)
             if c.occupied == 0:
                 self._pivot_sign = sg
                 return Command(command.v_mps, sg * w, command.tentacle)
+            self._pivot_blocked.add(sg)
         back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
                            state.omega_radps)
+        self._pivot_blocked = set()
         if back.occupied == 0:
             self._pivot_back_until = t + self.PIVOT_BACK_S
+            self._pivot_sign = 0.0
             return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
         self._pivot_sign = sign
         return Command(command.v_mps, sign * w, command.tentacle)

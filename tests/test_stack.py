@@ -615,3 +615,32 @@ def test_lean_sweep_leans_toward_the_turn_within_the_joint(rel_deg):
     assert abs(tc.centre_rad) + tc.amplitude_rad <= math.radians(100.0) + 1e-12
     assert tc.amplitude_rad == pytest.approx(min(math.radians(60.0),
                                                  math.radians(100.0) - abs(tc.centre_rad)))
+
+
+def test_mid_arm_contacts_become_touched_cells():
+    from tacplan.maps.kinematics import TentacleKinematics
+    from tacplan.maps.occupancy import OCCUPIED
+    from tacplan.types import TactileSample
+    stack = make_stack("layered-dstar")
+    stack.mid_arm = (0.15, 0.7)
+    s = COURSE.start
+    f = DEFAULT.terrain.contact_force_n
+    free_bend = TactileSample(DT, 1, 0.0, 0.05, 0.3)  # barely bent: nothing met
+    tip = TactileSample(2 * DT, 2, 2.0 * f, 0.3, 0.3)  # the tip's own contact: not mid-arm
+    mid = TactileSample(3 * DT, 3, 0.0, 0.3, 0.3)  # bent, no tip force: mid-arm
+    rx, ry = TentacleKinematics(DEFAULT.tentacle).arm_points_robot(
+        0.3, 0.3, np.array([0.7 * DEFAULT.tentacle.arm_length_m]))
+    wx, wy = s.to_world(float(rx[0]), float(ry[0]))
+    g = stack.world.geometry
+    ix, iy = g.world_to_cell(np.array([wx]), np.array([wy]))
+
+    def occupied() -> bool:
+        return bool(stack.world.occupancy.state()[int(iy[0]), int(ix[0])] == OCCUPIED)
+
+    stack.tick(state_at(DT), [free_bend])
+    assert not occupied()
+    n_before = len(stack.world.contacts)
+    stack._mark_mid_arm(2 * DT, s, [tip])
+    assert len(stack.world.contacts) == n_before  # tip contacts are the world's own
+    stack.tick(state_at(3 * DT), [mid])
+    assert occupied()

@@ -216,6 +216,7 @@ class ExploreSpecIn:
     pivot_guard: bool = False  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
+    mid_arm: tuple[float, float] | None = None  # (bend_min_rad, frac): Stack._mark_mid_arm
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -324,7 +325,9 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
                         switch_ratio: float = 1.3,
                         pivot_guard: bool = False,
                         commit: bool = False,
-                        sense_lean: bool = False) -> tuple[Stack, FrontierGoals]:
+                        sense_lean: bool = False,
+                        mid_arm: tuple[float, float] | None = None
+                        ) -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
     (None: ``[layered] inflation_m``).
@@ -354,7 +357,7 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
                       (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
                       GuardParams(margin_m=0.02, hold_s=0.4)) if pivot_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj, guard, pivot, sense_lean), goals
+                 gate_obj, guard, pivot, sense_lean, mid_arm), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,
@@ -373,7 +376,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
                                        spec.body_guard, spec.inflation_m,
                                        spec.switch_ratio, spec.pivot_guard, spec.commit,
-                                       spec.sense_lean)
+                                       spec.sense_lean, spec.mid_arm)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",
