@@ -8,7 +8,10 @@ shortest egress path on the true map, median explored area (touch-confirmed free
 contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
 
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
-[--guard] [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--png DIR] [--json FILE]``
+[--guard] [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M]
+[--wall-close M] [--switch R] [--pivot] [--commit] [--lean] [--mid-arm BEND_RAD FRAC]
+[--png DIR] [--json FILE]`` (the options of :class:`ExploreSpecIn` and
+:class:`FrontierParams` of those names; measurements in ``build_explore_stack``'s doc)
 (one process; ≈ 10–40 s of wall time per trial on a loaded machine). ``--png`` draws
 every trial's trajectory (``tacplan.plot.draw_trial``).
 """

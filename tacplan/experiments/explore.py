@@ -336,7 +336,23 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
     command whose swept footprint meets a touched cell or reachable unconfirmed ground) and
     the stack's active sensing (the sweep aimed where the body goes, ±100°). Measured
     (bench/bench_explore.py, seeds 0–1): it removes the body collisions but the robot then
-    dithers and ends ``stuck`` more often, so it is off by default."""
+    dithers and ends ``stuck`` more often, so it is off by default.
+
+    The other options are off by default too (issue 8, second attempt; measured with
+    bench/bench_explore.py, seeds 0–4, successes room-clutter / maze-deadend / dogleg-rubble;
+    the defaults give 0/4/1 there and 1/20, 9/20, 2/20 on seeds 0–19):
+
+    - ``pivot_guard``: :meth:`Stack._pivot_turn` (turns in place keep one direction and never
+      swing the body into a touched cell): 0/1/0; the dog-leg's turns by its touched walls
+      become ``stuck`` instead (the goals flip between the two ends of the entry);
+    - ``commit``: :class:`FrontierGoals` keeps a goal while frontier ground with gain lies
+      within ``keep_m`` (with the reachable gain and the pivot guard: 0/0/0);
+    - ``sense_lean``: :meth:`Stack.lean_sweep`: 1/1/0 (dog-leg seeds 0–2);
+    - ``mid_arm``: :meth:`Stack._mark_mid_arm` (corners met mid-arm become touched cells),
+      ``(0.15, 0.7)``: 1/3/0;
+    - ``params.wall_close_m = 0.1`` (the reachable gain): 1/0/0; with the pivot guard 1/2/0;
+    - ``params.outward_per_m = 1`` with ``turn_m_per_rad = 0.3`` and the pivot guard: 1/2/1
+      (the robot leaves the entry, then meets the rubble and the dog-leg's corner)."""
     alg = algorithm(policy, gate)
     assert alg.planner is not None
     lc = config.layered

@@ -95,8 +95,10 @@ def test_explore_maze_reaches_the_egress():
     assert np.isfinite(m.base.contacts_per_m)
 
 
-@pytest.mark.xfail(reason="issue 8 not met yet: the body hits clutter while the M3 layer "
-                          "turns near untouched obstacles (0/5 seeds measured)", strict=False)
+@pytest.mark.xfail(reason="issue 8 not met yet: seeds 0-19 reach the egress 1/20 "
+                          "(room-clutter) and 2/20 (dogleg-rubble); the body hits untouched "
+                          "clutter (corners met mid-arm) and, in the dog-leg, a touched wall "
+                          "while turning in place", strict=False)
 @pytest.mark.parametrize("name", ["room-clutter", "dogleg-rubble"])
 def test_explore_reaches_the_egress(name):
     res = _trial(name, 0, 40.0)
