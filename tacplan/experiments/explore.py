@@ -352,7 +352,12 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
       ``(0.15, 0.7)``: 1/3/0;
     - ``params.wall_close_m = 0.1`` (the reachable gain): 1/0/0; with the pivot guard 1/2/0;
     - ``params.outward_per_m = 1`` with ``turn_m_per_rad = 0.3`` and the pivot guard: 1/2/1
-      (the robot leaves the entry, then meets the rubble and the dog-leg's corner)."""
+      (the robot leaves the entry, then meets the rubble and the dog-leg's corner); on seeds
+      0–19: 4/20, 4/20, 2/20;
+    - the same with ``mid_arm = (0.15, 0.7)``, seeds 0–19: room-clutter **8/20** (body
+      collisions 15 → 3, the rest ``stuck``), maze-deadend 6/20, dogleg-rubble 2/20 — the
+      best room figure measured, but the maze loses (9/20 by default, and seed 0 ends
+      ``stuck``), so it is not the default either; outward 3 instead of 1: room 4/20."""
     alg = algorithm(policy, gate)
     assert alg.planner is not None
     lc = config.layered
