@@ -117,8 +117,11 @@ def stuck_onsets(t_s: Sequence[float], positions: Any, window_s: float = 10.0,
     """Times (s) at which the robot is found stuck: "moved less than d_min in N s".
 
     ``positions`` is ``(n,)`` (e.g. centre-line progress) or ``(n, d)`` (e.g. x, y).
-    Sample i is stuck when ``t_i − t_0 ≥ N`` and ``‖p_i − p_j‖ < d_min`` with ``j`` the
-    latest sample with ``t_j ≤ t_i − N``. Returns ``t_i`` of the first sample of each run of
+    Sample i is stuck when ``t_i − t_0 ≥ N`` and every position from ``p_j`` to ``p_i`` —
+    ``j`` the latest sample with ``t_j ≤ t_i − N`` — lies within ``d_min`` of ``p_j`` along
+    every coordinate (``max_k |p_k − p_j| < d_min`` per axis): the robot never got
+    ``d_min`` away over the window. (Comparing the end points alone would call a round
+    trip out and back within N s stuck.) Returns ``t_i`` of the first sample of each run of
     stuck samples. Raises ValueError on mismatched lengths or non-increasing times.
     """
     t = _f64(t_s)
@@ -133,10 +136,35 @@ def stuck_onsets(t_s: Sequence[float], positions: Any, window_s: float = 10.0,
     j = np.searchsorted(t, t - window_s, side="right") - 1
     ok = j >= 0
     disp = np.full(len(t), np.inf)
-    disp[ok] = np.linalg.norm(p[ok] - p[j[ok]], axis=1)
+    if ok.any():
+        i = np.flatnonzero(ok)
+        lo, hi = _range_extrema(p, j[ok], i)  # per axis over samples j … i
+        disp[ok] = np.maximum(np.abs(hi - p[j[ok]]), np.abs(lo - p[j[ok]])).max(axis=1)
     stuck = disp < min_displacement_m
     rising = stuck & ~np.concatenate(([False], stuck[:-1]))
     return t[rising]
+
+
+def _range_extrema(p: np.ndarray, a: np.ndarray, b: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis min and max of ``p[a[k]:b[k] + 1]`` for every k (``a ≤ b``), by a sparse
+    table: O(n log n) to build, O(1) per query."""
+    mins, maxs = [p], [p]
+    span = 1
+    while 2 * span <= len(p):
+        mins.append(np.minimum(mins[-1][:-span], mins[-1][span:]))
+        maxs.append(np.maximum(maxs[-1][:-span], maxs[-1][span:]))
+        span *= 2
+    length = b - a + 1
+    level = np.floor(np.log2(length)).astype(np.int64)
+    lo = np.empty((len(a), p.shape[1]))
+    hi = np.empty((len(a), p.shape[1]))
+    for lv in np.unique(level):
+        k = level == lv
+        w = 1 << int(lv)
+        lo[k] = np.minimum(mins[lv][a[k]], mins[lv][b[k] - w + 1])
+        hi[k] = np.maximum(maxs[lv][a[k]], maxs[lv][b[k] - w + 1])
+    return lo, hi
 
 
 def rate_of_advance(progress_m: float, elapsed_s: float) -> float:

@@ -15,7 +15,6 @@ over ``stuck_window_s``). Everything random comes from ``np.random.default_rng(s
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -115,23 +114,40 @@ def trial_spec(course: Course, config: Config, laps: int,
 
 
 class StuckDetector:
-    """``stuck``: the true position moved less than ``distance_m`` over the last
-    ``window_s`` seconds (needs a full window of history)."""
+    """``stuck``: over the last ``window_s`` seconds the true position never got
+    ``distance_m`` away from where it was at the window's start, along either axis (the
+    rule of :func:`~tacplan.experiments.metrics.stuck_onsets`; needs a full window of
+    history). Sliding per-axis minima and maxima: O(1) per sample, amortised."""
 
     def __init__(self, window_s: float, distance_m: float) -> None:
         self.window_s = window_s
         self.distance_m = distance_m
-        self._history: deque[tuple[float, float, float]] = deque()
+        self._history: deque[tuple[int, float, float, float]] = deque()
+        # monotone deques of (index, value): x min, x max, y min, y max over the window
+        self._ext: tuple[deque[tuple[int, float]], ...] = tuple(deque() for _ in range(4))
+        self._n = 0
 
     def update(self, t_s: float, x_m: float, y_m: float) -> bool:
         """Add a position; True when the robot is stuck at ``t_s``."""
+        n = self._n
+        self._n += 1
         h = self._history
-        h.append((t_s, x_m, y_m))
-        while len(h) >= 2 and h[1][0] <= t_s - self.window_s:
+        h.append((n, t_s, x_m, y_m))
+        for q, v, sign in zip(self._ext, (x_m, x_m, y_m, y_m), (1.0, -1.0, 1.0, -1.0),
+                              strict=True):
+            while q and sign * q[-1][1] >= sign * v:
+                q.pop()
+            q.append((n, v))
+        while len(h) >= 2 and h[1][1] <= t_s - self.window_s:
             h.popleft()
-        t_old, x_old, y_old = h[0]
-        return (t_s - t_old >= self.window_s and
-                math.hypot(x_m - x_old, y_m - y_old) < self.distance_m)
+        i0, t_old, x_old, y_old = h[0]
+        for q in self._ext:
+            while q[0][0] < i0:
+                q.popleft()
+        if t_s - t_old < self.window_s:
+            return False
+        (_, xmin), (_, xmax), (_, ymin), (_, ymax) = (q[0] for q in self._ext)
+        return max(xmax - x_old, x_old - xmin, ymax - y_old, y_old - ymin) < self.distance_m
 
 
 def course_world_and_stack(config: Config, course: Course, alg: Algorithm,
