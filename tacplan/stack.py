@@ -43,6 +43,7 @@ from tacplan.local.protocol import (
     PolicyInput,
     make_policy,
 )
+from tacplan.local.recovery import TrailRecovery
 from tacplan.maps.kinematics import TentacleKinematics
 from tacplan.maps.occupancy import classify
 from tacplan.maps.polyline import Polyline
@@ -404,8 +405,12 @@ class Stack:
                  guide: PathGuide | None, global_layer: GlobalLayer | None = None,
                  gate: SpeedGate | None = None, guard: BodyGuard | None = None,
                  pivot: BodyGuard | None = None, sense_lean: bool = False,
-                 mid_arm: tuple[float, float] | None = None) -> None:
+                 mid_arm: tuple[float, float] | None = None,
+                 touch_guard: BodyGuard | None = None,
+                 recovery: TrailRecovery | None = None) -> None:
         self.config = config
+        self.recovery = recovery
+        self.touch_guard = touch_guard
         self.mid_arm = mid_arm
         self._kin = TentacleKinematics(config.tentacle)
         self.sense_lean = sense_lean
@@ -526,6 +531,14 @@ class Stack:
                                       command.tentacle)
             if self.pivot is not None:
                 command = self._pivot_turn(state, command)
+            if self.touch_guard is not None:
+                guard_res = self.touch_guard.filter(state.t_s, pose, state.v_mps,
+                                                    state.omega_radps, command.v_mps,
+                                                    command.omega_radps)
+                command = Command(guard_res.v_mps, guard_res.omega_radps, command.tentacle)
+                if guard_res.changed and guard_res.v_mps < limit.v_max_mps:
+                    limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
+                                       "back off" if guard_res.backoff else "touched")
             if self.sense_lean and self.guard is None:
                 command = Command(command.v_mps, command.omega_radps,
                                   self.lean_sweep(decision.rel_heading_rad))
@@ -537,6 +550,16 @@ class Stack:
                 if guard_res.changed and guard_res.v_mps < limit.v_max_mps:
                     limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
                                        "back off" if guard_res.backoff else "unconfirmed")
+            if self.recovery is not None:
+                was = self.recovery.active
+                back = self.recovery.update(state.t_s, pose)
+                if back is not None:
+                    if not was and gl is not None:  # the goal that led here is dropped
+                        goal = gl.goals.current()
+                        if goal is not None:
+                            gl.goals.failed(PlanStatus.NO_PATH, goal)
+                    command = Command(back[0], back[1], command.tentacle)
+                    limit = SpeedLimit(0.0, "recovery", "stalled: back along the trail")
             if state.body_contact:
                 self._reflex_until = state.t_s + self.config.layered.reflex_s
             if state.t_s < self._reflex_until:

@@ -1,0 +1,159 @@
+"""Trail recovery: a stalled body backs out along the trail it came over.
+
+Oracle: the trail itself. A unicycle integrated from the commands drives a known curve,
+stalls, and the recovery's reversal must stay on that curve (distance to the driven
+polyline) and stop after ``back_m``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tacplan.errors import InputError
+from tacplan.local.recovery import RecoveryParams, TrailRecovery
+from tacplan.types import Pose2
+
+DT = 1.0 / 83.0
+
+
+def _step(p: Pose2, v: float, w: float, dt: float = DT) -> Pose2:
+    mid = p.yaw_rad + 0.5 * w * dt
+    return Pose2(p.x_m + v * dt * math.cos(mid), p.y_m + v * dt * math.sin(mid),
+                 p.yaw_rad + w * dt)
+
+
+def _dist_to_polyline(pts: np.ndarray, x: float, y: float) -> float:
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    t = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) /
+                np.maximum((ab ** 2).sum(axis=1), 1e-12), 0.0, 1.0)
+    q = a + t[:, None] * ab
+    return float(np.hypot(q[:, 0] - x, q[:, 1] - y).min())
+
+
+def _drive(rec: TrailRecovery, v: float, w: float, seconds: float, t: float,
+           p: Pose2) -> tuple[float, Pose2, list[tuple[float, float]]]:
+    driven = []
+    for _ in range(round(seconds / DT)):
+        assert rec.update(t, p) is None
+        p = _step(p, v, w)
+        t += DT
+        driven.append((p.x_m, p.y_m))
+    return t, p, driven
+
+
+@settings(max_examples=25, deadline=None)
+@given(w=st.floats(-0.6, 0.6), yaw=st.floats(-math.pi, math.pi),
+       back=st.floats(0.15, 0.5))
+def test_reversal_follows_the_trail_and_stops_after_back_m(w, yaw, back):
+    rec = TrailRecovery(RecoveryParams(back_m=back))
+    p = Pose2(1.0, -0.5, yaw)
+    t, p, driven = _drive(rec, 0.2, w, 5.0, 0.0, p)  # 1 m of an arc
+    trail = np.array([(1.0, -0.5), *driven])
+    # stalled: no command of its own until stall_s has passed
+    t0 = t
+    cmd = None
+    while cmd is None:
+        cmd = rec.update(t, p)
+        t += DT
+        assert t - t0 <= rec.params.stall_s + 0.3  # + stall_m at the speed it had
+    assert rec.active and rec.recoveries == 1
+    assert cmd[0] <= 0.0
+    start = (p.x_m, p.y_m)
+    moved, worst = 0.0, 0.0
+    last = start
+    while cmd is not None:
+        p = _step(p, *cmd)
+        moved += math.hypot(p.x_m - last[0], p.y_m - last[1])
+        last = (p.x_m, p.y_m)
+        worst = max(worst, _dist_to_polyline(trail, p.x_m, p.y_m))
+        t += DT
+        cmd = rec.update(t, p)
+        assert cmd is None or cmd[0] <= 0.0  # the trail lies behind: in reverse
+    assert not rec.active
+    assert worst < 0.02  # on the ground the body covered
+    assert back - 0.01 <= moved <= back + 0.03
+
+
+def test_no_recovery_while_moving_or_before_a_trail():
+    rec = TrailRecovery()
+    p = Pose2(0.0, 0.0, 0.0)
+    for k in range(round(10.0 / DT)):  # a turn in place with no trail: nothing to back on
+        assert rec.update(k * DT, Pose2(0.0, 0.0, 0.5 * k * DT)) is None
+    assert rec.recoveries == 0
+    slow = TrailRecovery()
+    _drive(slow, 0.1, 0.0, 20.0, 0.0, p)  # slow but moving: never taken over
+    assert slow.recoveries == 0
+
+
+def test_stall_after_a_recovery_waits_for_a_new_stall_window():
+    rec = TrailRecovery(RecoveryParams(back_m=0.1))
+    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    while (cmd := rec.update(t, p)) is None:
+        t += DT
+    while cmd is not None:
+        p = _step(p, *cmd)
+        t += DT
+        cmd = rec.update(t, p)
+    t_end = t
+    while rec.update(t, p) is None:  # stalled again at once
+        t += DT
+        assert t - t_end < rec.params.stall_s + 4 * DT
+    assert t - t_end >= rec.params.stall_s - 2 * DT
+    assert rec.recoveries == 2
+
+
+@pytest.mark.parametrize("field,value", [("stall_s", 0.0), ("back_m", -1.0),
+                                         ("v_mps", math.nan), ("keep_m", 0.1)])
+def test_bad_parameters_name_the_field(field, value):
+    with pytest.raises(InputError, match=field):
+        RecoveryParams(**{field: value})
+
+
+def test_a_turn_in_place_is_undone_the_way_it_was_made_then_the_trail_retraced():
+    rec = TrailRecovery(RecoveryParams(back_m=0.3, stall_s=5.0))  # the turn takes 3 s
+    t, p, driven = _drive(rec, 0.2, 0.0, 4.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    for _ in range(round(3.0 / DT)):  # +180 deg in place, counter-clockwise
+        assert rec.update(t, p) is None
+        p = _step(p, 0.0, math.pi / 3.0)
+        t += DT
+    while (cmd := rec.update(t, p)) is None:
+        t += DT
+    trail = np.array([(0.0, 0.0), *driven])
+    x0 = p.x_m
+    turned = 0.0
+    while cmd is not None:
+        if abs(turned) < math.pi - 0.1:
+            assert cmd[1] <= 1e-9  # clockwise: the way it came, not on round to 360
+        p = _step(p, *cmd)
+        turned += cmd[1] * DT
+        t += DT
+        cmd = rec.update(t, p)
+        assert _dist_to_polyline(trail, p.x_m, p.y_m) < 0.02
+    assert turned == pytest.approx(-math.pi, abs=0.15)
+    assert x0 - p.x_m == pytest.approx(0.3, abs=0.03)
+    assert abs((p.yaw_rad + math.pi) % (2 * math.pi) - math.pi) < 0.15  # facing +x again
+
+
+def test_after_full_spins_in_place_the_short_way_round_is_taken():
+    rec = TrailRecovery(RecoveryParams(back_m=0.2, stall_s=15.0))
+    t, p, driven = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    for _ in range(round(2.2 * math.pi / 1.2 / DT)):  # 2.2 pi counter-clockwise in place
+        assert rec.update(t, p) is None
+        p = _step(p, 0.0, 1.2)
+        t += DT
+    while (cmd := rec.update(t, p)) is None:
+        t += DT
+    turned = 0.0
+    while cmd is not None:
+        p = _step(p, *cmd)
+        turned += cmd[1] * DT
+        t += DT
+        cmd = rec.update(t, p)
+    assert turned == pytest.approx(-0.2 * math.pi, abs=0.15)  # not -2.2 pi
+    assert abs((p.yaw_rad + math.pi) % (2 * math.pi) - math.pi) < 0.15
