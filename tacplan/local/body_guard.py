@@ -15,7 +15,13 @@ counts the OCCUPIED ones and the UNKNOWN ones the arm can reach from here (withi
 confirmed by sweeping; off the grid counts as unknown). A motion is *safe* when no swept
 cell is OCCUPIED and at most ``unknown_cells`` are UNKNOWN — any number once the wanted
 motion has waited ``sense_wait_s`` for them (what the arm has swept at and still not
-confirmed it cannot).
+confirmed it cannot). With ``blind_cells`` set (None by default), the UNKNOWN swept cells
+the arm cannot reach — where a turn in place swings the rear corners — may number at most
+that, waiting or not: sensing cannot confirm them, so another motion (an arc, the back-off
+along the trail) must be found. With ``grow_m > 0`` (0 by default) the UNKNOWN cells within
+``grow_m`` of an OCCUPIED one count as OCCUPIED: contacts are points on extended
+obstacles, and the ground beside a touched corner that no sweep has cleared is most likely
+more of it.
 
 **Choice.** When the wanted command is safe it goes out unchanged. Otherwise the guard takes
 the safe candidate nearest it — ``ω`` in {ω, ω/2, ω/4, 0} × ``v`` in {v, v_creep, v_creep/2,
@@ -34,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from tacplan.errors import InputError
 from tacplan.maps.world import WorldModel
@@ -54,8 +61,14 @@ class GuardParams:
     backoff_v_mps: float = 0.06
     backoff_s: float = 0.6
     sense_wait_s: float = 1.5
+    blind_cells: int | None = None
+    grow_m: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.grow_m) and self.grow_m >= 0):
+            raise InputError(f"body guard grow_m = {self.grow_m!r}: out of range")
+        if self.blind_cells is not None and not self.blind_cells >= 0:
+            raise InputError(f"body guard blind_cells = {self.blind_cells!r}: out of range")
         for name, ok in (("margin_m", self.margin_m >= 0), ("hold_s", self.hold_s > 0),
                          ("alpha_radps2", self.alpha_radps2 > 0),
                          ("unknown_cells", self.unknown_cells >= 0),
@@ -76,6 +89,7 @@ class SweptCheck:
     occupied: int
     unknown: int
     unknown_xy: np.ndarray
+    blind: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,7 +162,7 @@ class BodyGuard:
         p = self.params
         px, py, pth = rollout(pose, v0_mps, w0_radps, v_mps, omega_radps, p.hold_s,
                               self.accel_mps2, p.alpha_radps2)
-        reach = self.radius_m + g.resolution_m
+        reach = self.radius_m + g.resolution_m + p.grow_m  # contacts just outside count
         x0, x1 = min(px.min(), pose.x_m) - reach, max(px.max(), pose.x_m) + reach
         y0, y1 = min(py.min(), pose.y_m) - reach, max(py.max(), pose.y_m) + reach
         ix0, iy0 = g.world_to_cell(np.array([x0]), np.array([y0]))
@@ -174,22 +188,35 @@ class BodyGuard:
         lo = np.zeros(gx.shape)  # off the grid: log-odds 0, unknown
         sub = occ.logodds[np.ix_(np.clip(jy, 0, g.ny - 1), np.clip(jx, 0, g.nx - 1))]
         lo = np.where(ok_y[:, None] & ok_x[None, :], sub, lo)
-        occupied = swept & (lo > occ.l_occupied)
+        touched = lo > occ.l_occupied
+        if p.grow_m > 0 and touched.any():  # unknown ground next to a contact: the obstacle
+            r = p.grow_m / g.resolution_m
+            k = math.floor(r)
+            dy, dx = np.mgrid[-k:k + 1, -k:k + 1]
+            near = ndimage.binary_dilation(touched, structure=dx ** 2 + dy ** 2 <= r * r)
+            touched = touched | (near & (lo >= occ.l_free))
+        occupied = swept & touched
         unknown = swept & (lo >= occ.l_free) & ~occupied
+        blind = 0
         if unknown.any():  # only what the arm can reach from here can be confirmed
             mx = pose.x_m + c0 * self.mount_xy_m[0] - s0 * self.mount_xy_m[1]
             my = pose.y_m + s0 * self.mount_xy_m[0] + c0 * self.mount_xy_m[1]
             ex, ey = gx - mx, gy - my
             b = (np.arctan2(ey, ex) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
-            unknown &= (np.hypot(ex, ey) <= self.reach_m) & (np.abs(b) <= self.joint_limit_rad)
+            reach = (np.hypot(ex, ey) <= self.reach_m) & (np.abs(b) <= self.joint_limit_rad)
+            blind = int(np.count_nonzero(unknown & ~reach))
+            unknown &= reach
         return SweptCheck(int(np.count_nonzero(occupied)), int(np.count_nonzero(unknown)),
-                          np.column_stack([gx[unknown], gy[unknown]]))
+                          np.column_stack([gx[unknown], gy[unknown]]), blind)
 
     def safe(self, c: SweptCheck) -> bool:
         """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
-        once the tentacle has been aimed at them for ``sense_wait_s``)."""
+        once the tentacle has been aimed at them for ``sense_wait_s``); with
+        ``blind_cells`` set, also at most that many UNKNOWN cells the arm cannot reach."""
+        p = self.params
         return c.occupied == 0 and (self._tolerate_unknown or
-                                    c.unknown <= self.params.unknown_cells)
+                                    c.unknown <= p.unknown_cells) and \
+            (p.blind_cells is None or c.blind <= p.blind_cells)
 
     def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
                v_mps: float, omega_radps: float) -> GuardResult:
