@@ -8,10 +8,12 @@ shortest egress path on the true map, median explored area (touch-confirmed free
 contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
 
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
-[--guard] [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M]
-[--wall-close M] [--switch R] [--pivot] [--commit] [--lean] [--mid-arm BEND_RAD FRAC]
-[--png DIR] [--json FILE]`` (the options of :class:`ExploreSpecIn` and
-:class:`FrontierParams` of those names; measurements in ``build_explore_stack``'s doc)
+[--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
+[--[no-]touch-guard] [--blind N] [--grow M] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
+[--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--wall-close M]
+[--switch R] [--png DIR] [--json FILE]`` (the options of :class:`ExploreSpecIn` and
+:class:`FrontierParams` of those names; unset: the explore defaults; measurements in
+``build_explore_stack``'s doc)
 (one process; ≈ 10–40 s of wall time per trial on a loaded machine). ``--png`` draws
 every trial's trajectory (``tacplan.plot.draw_trial``).
 """
@@ -28,8 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from tacplan.config import load_config
-from tacplan.experiments.explore import ExploreSpecIn, run_explore
-from tacplan.planners.frontiers import FrontierParams
+from tacplan.experiments.explore import EXPLORE_FRONTIERS, ExploreSpecIn, run_explore
 
 COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
 
@@ -48,21 +49,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--course", nargs="*", default=list(COURSES))
     ap.add_argument("--policy", default="layered-dstar")
-    ap.add_argument("--guard", action="store_true",
-                    help="body guard + active sensing on (ExploreSpecIn.body_guard)")
+    on_off = argparse.BooleanOptionalAction  # --x / --no-x; unset: ExploreSpecIn's default
+    ap.add_argument("--guard", action=on_off, default=None,
+                    help="body guard + active sensing (ExploreSpecIn.body_guard)")
     ap.add_argument("--inflation", type=float, default=None, help="lethal inflation (m)")
-    ap.add_argument("--turn", type=float, default=0.0, help="frontier turn_m_per_rad")
-    ap.add_argument("--outward", type=float, default=0.0, help="frontier outward_per_m")
+    ap.add_argument("--turn", type=float, default=None, help="frontier turn_m_per_rad")
+    ap.add_argument("--outward", type=float, default=None, help="frontier outward_per_m")
     ap.add_argument("--wall-close", type=float, default=None,
                     help="frontier wall_close_m (0: plain gain; default FrontierParams')")
     ap.add_argument("--clearance", type=float, default=None, help="frontier clearance_m")
     ap.add_argument("--switch", type=float, default=None,
                     help="goal switch_ratio (inf: keep a goal until reached or gone)")
-    ap.add_argument("--pivot", action="store_true", help="ExploreSpecIn.pivot_guard on")
-    ap.add_argument("--commit", action="store_true", help="ExploreSpecIn.commit on")
-    ap.add_argument("--lean", action="store_true", help="ExploreSpecIn.sense_lean on")
+    ap.add_argument("--pivot", action=on_off, default=None, help="ExploreSpecIn.pivot_guard")
+    ap.add_argument("--commit", action=on_off, default=None, help="ExploreSpecIn.commit")
+    ap.add_argument("--touch-guard", action=on_off, default=None,
+                    help="ExploreSpecIn.touch_guard")
+    ap.add_argument("--blind", type=int, default=None,
+                    help="body guard blind_cells (ExploreSpecIn.blind_cells)")
+    ap.add_argument("--grow", type=float, default=None,
+                    help="guards' grow_m (ExploreSpecIn.grow_m)")
+    ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")
+    ap.add_argument("--lean", action=on_off, default=None, help="ExploreSpecIn.sense_lean")
     ap.add_argument("--mid-arm", type=float, nargs=2, default=None,
                     metavar=("BEND_RAD", "FRAC"), help="ExploreSpecIn.mid_arm")
+    ap.add_argument("--no-mid-arm", action="store_true", help="ExploreSpecIn.mid_arm = None")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     args = ap.parse_args(argv)
@@ -71,20 +81,26 @@ def main(argv: list[str] | None = None) -> int:
     for course in args.course:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             t0 = time.perf_counter()
-            fp = FrontierParams(turn_m_per_rad=args.turn, outward_per_m=args.outward)
-            if args.clearance is not None:
-                fp = replace(fp, clearance_m=args.clearance)
-            if args.wall_close is not None:
-                fp = replace(fp, wall_close_m=args.wall_close)
+            fp = EXPLORE_FRONTIERS
+            for key, val in (("turn_m_per_rad", args.turn), ("outward_per_m", args.outward),
+                             ("clearance_m", args.clearance),
+                             ("wall_close_m", args.wall_close)):
+                if val is not None:
+                    fp = replace(fp, **{key: val})
+            opts = {k: v for k, v in (("body_guard", args.guard), ("pivot_guard", args.pivot),
+                                      ("commit", args.commit), ("sense_lean", args.lean),
+                                      ("touch_guard", args.touch_guard),
+                                      ("recovery", args.recovery),
+                                      ("blind_cells", args.blind),
+                                      ("grow_m", args.grow),
+                                      ("inflation_m", args.inflation),
+                                      ("switch_ratio", args.switch)) if v is not None}
+            if args.mid_arm is not None:
+                opts["mid_arm"] = tuple(args.mid_arm)
+            if args.no_mid_arm:
+                opts["mid_arm"] = None
             res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
-                                            frontiers=fp, body_guard=args.guard,
-                                            inflation_m=args.inflation,
-                                            pivot_guard=args.pivot, commit=args.commit,
-                                            sense_lean=args.lean,
-                                            mid_arm=None if args.mid_arm is None else
-                                            tuple(args.mid_arm),
-                                            **({} if args.switch is None else
-                                               {"switch_ratio": args.switch})), cfg)
+                                            frontiers=fp, **opts), cfg)
             m = res.metrics
             row = {"course": course, "seed": seed, "end": res.end, "success": m.success,
                    "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,

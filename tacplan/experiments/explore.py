@@ -54,6 +54,7 @@ from tacplan.live import LiveOptions
 from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
+from tacplan.local.recovery import TrailRecovery
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
@@ -196,6 +197,12 @@ class FrontierGoals:
         self.history.append((t_s, best.x_m, best.y_m, best.score))
 
 
+#: The explore task's frontier scoring: FrontierParams' defaults with the turn cost
+#: (0.3 m per radian of turn to face the target) and the outward factor (1 per metre from
+#: the entry) on (measurements: :func:`build_explore_stack`).
+EXPLORE_FRONTIERS = FrontierParams(turn_m_per_rad=0.3, outward_per_m=1.0)
+
+
 @dataclass(frozen=True, slots=True)
 class ExploreSpecIn:
     """What to explore: course (shipped name or file, with an ``egress``), composition (a
@@ -210,13 +217,17 @@ class ExploreSpecIn:
     stuck_window_s: float = 10.0
     stuck_distance_m: float = 0.05
     time_limit_s: float | None = None  # None: the course's
-    frontiers: FrontierParams = field(default_factory=FrontierParams)
-    body_guard: bool = False  # the body guard and active sensing (experimental, see below)
+    frontiers: FrontierParams = field(default_factory=lambda: EXPLORE_FRONTIERS)
+    body_guard: bool = True  # the body guard and active sensing (see build_explore_stack)
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
-    pivot_guard: bool = False  # turns in place keep a direction, never swing into a contact
+    pivot_guard: bool = True  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
-    mid_arm: tuple[float, float] | None = None  # (bend_min_rad, frac): Stack._mark_mid_arm
+    mid_arm: tuple[float, float] | None = (0.15, 0.7)  # (bend_min_rad, frac): _mark_mid_arm
+    touch_guard: bool = False  # every command's swept body keeps off touched cells
+    recovery: bool = True  # a stalled body goes back along its trail, the goal dropped
+    blind_cells: int | None = None  # body guard: swept unknown cells out of the arm's reach
+    grow_m: float = 0.0  # body and pivot guards: unknown cells this near a contact block
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -319,50 +330,42 @@ def shortest_egress_m(course: Course, config: Config) -> float:
 UNKNOWN_COST = 2.0
 
 
-def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: str | None,
-                        params: FrontierParams, body_guard: bool = False,
-                        inflation_m: float | None = None,
-                        switch_ratio: float = 1.3,
-                        pivot_guard: bool = False,
-                        commit: bool = False,
-                        sense_lean: bool = False,
-                        mid_arm: tuple[float, float] | None = None
+def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                         ) -> tuple[Stack, FrontierGoals]:
-    """The layered stack of ``policy`` with frontier goals, no route, and unknown cells
-    costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by ``inflation_m``
-    (None: ``[layered] inflation_m``).
+    """The layered stack of ``spec.policy`` with frontier goals, no route, and unknown cells
+    costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by
+    ``spec.inflation_m`` (None: ``[layered] inflation_m``); the options of ``spec``:
 
-    ``body_guard`` adds :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
-    command whose swept footprint meets a touched cell or reachable unconfirmed ground) and
-    the stack's active sensing (the sweep aimed where the body goes, ±100°). Measured
-    (bench/bench_explore.py, seeds 0–1): it removes the body collisions but the robot then
-    dithers and ends ``stuck`` more often, so it is off by default.
+    - ``body_guard`` (on): :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
+      command whose swept footprint meets a touched cell or unconfirmed ground the arm can
+      reach) and the stack's active sensing (the sweep aimed where the body goes, ±100°);
+      ``blind_cells`` (None) also bounds the unconfirmed swept cells out of the arm's reach;
+    - ``pivot_guard`` (on): :meth:`Stack._pivot_turn` (turns in place keep one direction and
+      never swing the body into a touched cell);
+    - ``mid_arm`` (``(0.15, 0.7)``): :meth:`Stack._mark_mid_arm` (corners met mid-arm become
+      touched cells);
+    - ``recovery`` (on): :class:`~tacplan.local.recovery.TrailRecovery` (a body that stalls
+      4 s goes back 0.3 m along its own trail, and the goal that led there is dropped);
+    - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
+    - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
+      ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
+      only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain).
 
-    The other options are off by default too (issue 8, second attempt; measured with
-    bench/bench_explore.py, seeds 0–4, successes room-clutter / maze-deadend / dogleg-rubble;
-    the defaults give 0/4/1 there and 1/20, 9/20, 2/20 on seeds 0–19):
-
-    - ``pivot_guard``: :meth:`Stack._pivot_turn` (turns in place keep one direction and never
-      swing the body into a touched cell): 0/1/0; the dog-leg's turns by its touched walls
-      become ``stuck`` instead (the goals flip between the two ends of the entry);
-    - ``commit``: :class:`FrontierGoals` keeps a goal while frontier ground with gain lies
-      within ``keep_m`` (with the reachable gain and the pivot guard: 0/0/0);
-    - ``sense_lean``: :meth:`Stack.lean_sweep`: 1/1/0 (dog-leg seeds 0–2);
-    - ``mid_arm``: :meth:`Stack._mark_mid_arm` (corners met mid-arm become touched cells),
-      ``(0.15, 0.7)``: 1/3/0;
-    - ``params.wall_close_m = 0.1`` (the reachable gain): 1/0/0; with the pivot guard 1/2/0;
-    - ``params.outward_per_m = 1`` with ``turn_m_per_rad = 0.3`` and the pivot guard: 1/2/1
-      (the robot leaves the entry, then meets the rubble and the dog-leg's corner); on seeds
-      0–19: 4/20, 4/20, 2/20;
-    - the same with ``mid_arm = (0.15, 0.7)``, seeds 0–19: room-clutter **8/20** (body
-      collisions 15 → 3, the rest ``stuck``), maze-deadend 6/20, dogleg-rubble 2/20 — the
-      best room figure measured, but the maze loses (9/20 by default, and seed 0 ends
-      ``stuck``), so it is not the default either; outward 3 instead of 1: room 4/20."""
-    alg = algorithm(policy, gate)
+    Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
+    dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
+    points of its window (a round trip out and back in 10 s was "stuck"), the plain stack
+    reached 1/20, 9/20, 2/20 on seeds 0–19, and the best option set then (turn, outward,
+    pivot guard, mid-arm) 8/20, 6/20, 2/20 — the body guard alone dithered into ``stuck``.
+    With the stuck rule fixed, seeds 0–5: that set plus the recovery 2/6, 2/5, —; plus the
+    touch guard 4/6, 3/6, 2/6; plus the body guard instead (the defaults) **4/6, 4/6, 3/6**;
+    plus ``blind_cells = 6`` 2/5 on the maze. The 20-seed figures of the defaults are in
+    the issue-8 note and ``docs/explore.md``."""
+    alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
-    goals = FrontierGoals(world, params, reach_m=lc.goal_reach_m, switch_ratio=switch_ratio,
-                          commit=commit)
+    inflation_m = spec.inflation_m
+    goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
+                          switch_ratio=spec.switch_ratio, commit=spec.commit)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if inflation_m is None else inflation_m,
@@ -373,12 +376,20 @@ def build_explore_stack(config: Config, world: WorldModel, policy: str, gate: st
     rc, tc = config.robot, config.tentacle
     guard = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
                       (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m,
-                      math.radians(100.0)) if body_guard else None
+                      math.radians(100.0), GuardParams(blind_cells=spec.blind_cells,
+                                                  grow_m=spec.grow_m)) \
+        if spec.body_guard else None
     pivot = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
                       (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
-                      GuardParams(margin_m=0.02, hold_s=0.4)) if pivot_guard else None
+                      GuardParams(margin_m=0.02, hold_s=0.4, grow_m=spec.grow_m)) \
+        if spec.pivot_guard else None
+    touch = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
+                      GuardParams(margin_m=0.02, unknown_cells=1 << 30)) \
+        if spec.touch_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj, guard, pivot, sense_lean, mid_arm), goals
+                 gate_obj, guard, pivot, spec.sense_lean, spec.mid_arm, touch,
+                 TrailRecovery() if spec.recovery else None), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,
@@ -394,10 +405,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
     margin = config.rays.horizon_m + 0.5
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
-    stack, goals = build_explore_stack(config, world, spec.policy, spec.gate, spec.frontiers,
-                                       spec.body_guard, spec.inflation_m,
-                                       spec.switch_ratio, spec.pivot_guard, spec.commit,
-                                       spec.sense_lean, spec.mid_arm)
+    stack, goals = build_explore_stack(config, world, spec)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,
                           gate=alg.gate, planner=str(alg.planner), task="explore",
