@@ -19,9 +19,10 @@ error ``(e_x, e_y)`` in the body frame and ``e_ψ`` the unwrapped heading error,
 and a target closer than ``reach_m`` but not yet at its heading is turned to in place —
 undoing the turn the body made, in the direction it made it, so the swept area is the one
 it swept then (when the body spun a full turn or more there, the whole disk has been
-swept and the short way round is taken instead). The recovery then hands the command back and reports itself so the caller
-can drop the goal that led there. It ends early after ``max_s``; after one, the stall clock
-restarts (what is left of the trail stays for the next).
+swept and the short way round is taken instead). The recovery then hands the command back
+and reports itself so the caller can drop the goal that led there. It ends early after
+``max_s``; after one, the stall clock restarts (what is left of the trail stays for the
+next).
 
 Frames: the odometry (world) frame of :class:`~tacplan.types.Pose2`; metres, seconds,
 radians; ``v`` forward (negative: reversing), ``ω`` counter-clockwise.
@@ -177,7 +178,7 @@ class TrailRecovery:
                 continue
             break
         done = (self._odo_m - self._start_travel >= p.back_m or t_s - self._started_s >= p.max_s
-                or len(tr) < 2 and math.hypot(ex, ey) < p.reach_m and abs(epsi) < p.reach_rad)
+                or (len(tr) < 2 and math.hypot(ex, ey) < p.reach_m and abs(epsi) < p.reach_rad))
         if done:
             self._active = False
             self._hist.clear()

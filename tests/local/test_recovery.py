@@ -142,7 +142,7 @@ def test_a_turn_in_place_is_undone_the_way_it_was_made_then_the_trail_retraced()
 
 def test_after_full_spins_in_place_the_short_way_round_is_taken():
     rec = TrailRecovery(RecoveryParams(back_m=0.2, stall_s=15.0))
-    t, p, driven = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
     for _ in range(round(2.2 * math.pi / 1.2 / DT)):  # 2.2 pi counter-clockwise in place
         assert rec.update(t, p) is None
         p = _step(p, 0.0, 1.2)
