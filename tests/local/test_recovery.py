@@ -93,7 +93,7 @@ def test_no_recovery_while_moving_or_before_a_trail():
 
 def test_stall_after_a_recovery_waits_for_a_new_stall_window():
     rec = TrailRecovery(RecoveryParams(back_m=0.1))
-    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))  # 0.6 m of trail
     while (cmd := rec.update(t, p)) is None:
         t += DT
     while cmd is not None:
@@ -115,10 +115,10 @@ def test_bad_parameters_name_the_field(field, value):
         RecoveryParams(**{field: value})
 
 
-def test_a_turn_in_place_is_undone_the_way_it_was_made_then_the_trail_retraced():
-    rec = TrailRecovery(RecoveryParams(back_m=0.3, stall_s=5.0))  # the turn takes 3 s
+def test_a_body_turned_round_goes_back_along_the_trail_forward():
+    rec = TrailRecovery(RecoveryParams(back_m=0.3))
     t, p, driven = _drive(rec, 0.2, 0.0, 4.0, 0.0, Pose2(0.0, 0.0, 0.0))
-    for _ in range(round(3.0 / DT)):  # +180 deg in place, counter-clockwise
+    for _ in range(round(3.0 / DT)):  # turn in place to face where it came from
         assert rec.update(t, p) is None
         p = _step(p, 0.0, math.pi / 3.0)
         t += DT
@@ -126,34 +126,10 @@ def test_a_turn_in_place_is_undone_the_way_it_was_made_then_the_trail_retraced()
         t += DT
     trail = np.array([(0.0, 0.0), *driven])
     x0 = p.x_m
-    turned = 0.0
     while cmd is not None:
-        if abs(turned) < math.pi - 0.1:
-            assert cmd[1] <= 1e-9  # clockwise: the way it came, not on round to 360
+        assert cmd[0] >= 0.0  # the trail is ahead: forward, the tentacle leading
         p = _step(p, *cmd)
-        turned += cmd[1] * DT
         t += DT
         cmd = rec.update(t, p)
         assert _dist_to_polyline(trail, p.x_m, p.y_m) < 0.02
-    assert turned == pytest.approx(-math.pi, abs=0.15)
     assert x0 - p.x_m == pytest.approx(0.3, abs=0.03)
-    assert abs((p.yaw_rad + math.pi) % (2 * math.pi) - math.pi) < 0.15  # facing +x again
-
-
-def test_after_full_spins_in_place_the_short_way_round_is_taken():
-    rec = TrailRecovery(RecoveryParams(back_m=0.2, stall_s=15.0))
-    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
-    for _ in range(round(2.2 * math.pi / 1.2 / DT)):  # 2.2 pi counter-clockwise in place
-        assert rec.update(t, p) is None
-        p = _step(p, 0.0, 1.2)
-        t += DT
-    while (cmd := rec.update(t, p)) is None:
-        t += DT
-    turned = 0.0
-    while cmd is not None:
-        p = _step(p, *cmd)
-        turned += cmd[1] * DT
-        t += DT
-        cmd = rec.update(t, p)
-    assert turned == pytest.approx(-0.2 * math.pi, abs=0.15)  # not -2.2 pi
-    assert abs((p.yaw_rad + math.pi) % (2 * math.pi) - math.pi) < 0.15
