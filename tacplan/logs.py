@@ -210,7 +210,11 @@ def git_revision(where: str | os.PathLike | None = None) -> str:
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True,
                              text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        # --no-optional-locks: status must not take .git/index.lock to refresh the index (a
+        # status killed by the timeout on a loaded machine left a stale lock behind, and
+        # the user's next git command failed)
+        dirty = subprocess.run(["git", "--no-optional-locks", "status", "--porcelain",
+                                "--untracked-files=no"],
                                cwd=cwd, capture_output=True, text=True, timeout=5,
                                check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):

@@ -363,3 +363,40 @@ def test_killed_writer_recovers_complete_chunks(tmp_path, chunk, period, max_los
     assert seqs == list(range(kept))  # every message up to the last complete chunk
     assert md[METADATA_NAME]["seed"] == "9"
     assert log_info(rep.out).finished
+
+
+def test_git_revision_in_a_repository_takes_no_index_lock(tmp_path):
+    """A real repository: the revision and the dirty flag come out, and no ``index.lock``
+    is left even when the status call is cut short (``--no-optional-locks``)."""
+    import subprocess
+
+    from tacplan.logs import git_revision
+
+    def git(*a):
+        subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "f.txt").write_text("a\n")
+    git("add", "f.txt")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x")
+    sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert git_revision(tmp_path) == sha
+    (tmp_path / "f.txt").write_text("b\n")
+    calls = []
+    real = subprocess.run
+
+    def spy(args, **kw):
+        calls.append(list(args))
+        return real(args, **kw)
+
+    import tacplan.logs as logs_mod
+    old = logs_mod.subprocess.run
+    logs_mod.subprocess.run = spy
+    try:
+        assert git_revision(tmp_path) == f"{sha}-dirty"
+    finally:
+        logs_mod.subprocess.run = old
+    status = [c for c in calls if "status" in c]
+    assert status and all("--no-optional-locks" in c for c in status)
+    assert not (tmp_path / ".git" / "index.lock").exists()
