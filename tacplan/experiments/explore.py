@@ -358,8 +358,10 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     pivot guard, mid-arm) 8/20, 6/20, 2/20 — the body guard alone dithered into ``stuck``.
     With the stuck rule fixed, seeds 0–5: that set plus the recovery 2/6, 2/5, —; plus the
     touch guard 4/6, 3/6, 2/6; plus the body guard instead (the defaults) **4/6, 4/6, 3/6**;
-    plus ``blind_cells = 6`` 2/5 on the maze. The defaults on seeds 0–19: **9/20, 16/20,
-    5/20** (``docs/explore.md`` has the table and what the failures are)."""
+    plus ``blind_cells = 6`` 2/5 on the maze (seeds 0–12: 8/13 against 11/13; room seeds
+    0–9 4/10 against 5/10); ``grow_m = 0.06``: room seeds 0–9 5/10 (the same). The defaults
+    on seeds 0–19: **9/20, 16/20, 5/20** (``docs/explore.md`` has the table and what the
+    failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
