@@ -21,8 +21,9 @@ Measured alternatives (``bench/bench_explore.py``, explore defaults otherwise):
   seeds 0–3 2/4 → 1/4 (the stalls became ``stuck``);
 - *rewinding* the trail as poses with unwrapped heading (turns in place undone the way they
   were made, so the swept area is the one swept then): seeds 0–19 maze-deadend 15/20 (this
-  16/20), room-clutter 10/20 (10/20), dogleg-rubble 0/8 (seeds 0–2, 10–14; this 3/6 on
-  0–5): unwinding a long dither in place takes seconds, and the body ends ``stuck``.
+  16/20), room-clutter 10/20 (9/20), dogleg-rubble 0/8 on seeds 0–2, 10–14 (this 3/8
+  there, 5/20 in all): unwinding a long dither in place takes seconds, and the body ends
+  ``stuck``.
 
 Frames: the odometry (world) frame of :class:`~tacplan.types.Pose2`; metres, seconds,
 radians; ``v`` forward (negative: reversing), ``ω`` counter-clockwise.
