@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pivot", action=on_off, default=None, help="ExploreSpecIn.pivot_guard")
     ap.add_argument("--commit", action=on_off, default=None, help="ExploreSpecIn.commit")
     ap.add_argument("--touch-guard", action=on_off, default=None,
-                    help="ExploreSpecIn.touch_guard")
+                    help="ExploreSpecIn.touch_guard (with --no-guard)")
     ap.add_argument("--blind", type=int, default=None,
                     help="body guard blind_cells (ExploreSpecIn.blind_cells)")
     ap.add_argument("--grow", type=float, default=None,

@@ -406,11 +406,10 @@ class Stack:
                  gate: SpeedGate | None = None, guard: BodyGuard | None = None,
                  pivot: BodyGuard | None = None, sense_lean: bool = False,
                  mid_arm: tuple[float, float] | None = None,
-                 touch_guard: BodyGuard | None = None,
-                 recovery: TrailRecovery | None = None) -> None:
+                 recovery: TrailRecovery | None = None, guard_senses: bool = True) -> None:
         self.config = config
         self.recovery = recovery
-        self.touch_guard = touch_guard
+        self.guard_senses = guard_senses  # the guard aims the tentacle (Stack._sense)
         self.mid_arm = mid_arm
         self._kin = TentacleKinematics(config.tentacle)
         self.sense_lean = sense_lean
@@ -531,25 +530,20 @@ class Stack:
                                       command.tentacle)
             if self.pivot is not None:
                 command = self._pivot_turn(state, command)
-            if self.touch_guard is not None:
-                guard_res = self.touch_guard.filter(state.t_s, pose, state.v_mps,
-                                                    state.omega_radps, command.v_mps,
-                                                    command.omega_radps)
-                command = Command(guard_res.v_mps, guard_res.omega_radps, command.tentacle)
-                if guard_res.changed and guard_res.v_mps < limit.v_max_mps:
-                    limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
-                                       "back off" if guard_res.backoff else "touched")
-            if self.sense_lean and self.guard is None:
+            sensing = self.guard is not None and self.guard_senses
+            if self.sense_lean and not sensing:
                 command = Command(command.v_mps, command.omega_radps,
                                   self.lean_sweep(decision.rel_heading_rad))
             if self.guard is not None:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
-                                  self._sense(pose, decision, guard_res))
+                                  self._sense(pose, decision, guard_res) if sensing
+                                  else command.tentacle)
                 if guard_res.changed and guard_res.v_mps < limit.v_max_mps:
                     limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
-                                       "back off" if guard_res.backoff else "unconfirmed")
+                                       "back off" if guard_res.backoff else
+                                       "unconfirmed" if sensing else "touched")
             if self.recovery is not None:
                 was = self.recovery.active
                 back = self.recovery.update(state.t_s, pose)

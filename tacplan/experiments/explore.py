@@ -224,7 +224,7 @@ class ExploreSpecIn:
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
     mid_arm: tuple[float, float] | None = (0.15, 0.7)  # (bend_min_rad, frac): _mark_mid_arm
-    touch_guard: bool = False  # every command's swept body keeps off touched cells
+    touch_guard: bool = False  # instead of body_guard: keep off touched cells, no sensing
     recovery: bool = True  # a stalled body goes back along its trail, the goal dropped
     blind_cells: int | None = None  # body guard: swept unknown cells out of the arm's reach
     grow_m: float = 0.0  # body and pivot guards: unknown cells this near a contact block
@@ -250,6 +250,9 @@ class ExploreSpecIn:
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
         if not self.switch_ratio >= 1.0:  # inf: keep a goal until reached or gone
             raise InputError(f"switch_ratio {self.switch_ratio}: must be >= 1")
+        if self.body_guard and self.touch_guard:
+            raise InputError("body_guard and touch_guard: one guard at a time (touch_guard "
+                             "is the body guard on touched cells only, without sensing)")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
 
@@ -365,33 +368,34 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
-    inflation_m = spec.inflation_m
     goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
                           switch_ratio=spec.switch_ratio, commit=spec.commit)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
-                      inflation_m=lc.inflation_m if inflation_m is None else inflation_m,
+                      inflation_m=lc.inflation_m if spec.inflation_m is None
+                      else spec.inflation_m,
                       unknown_policy="cost",
                       unknown_cost=UNKNOWN_COST)
     layer = GlobalLayer(config, world, alg.planner, None, worker, goals=goals, params=cost)
     gate_obj = make_gate(alg.gate, config) if alg.gate != "none" else None
     rc, tc = config.robot, config.tentacle
-    guard = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
-                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m,
-                      math.radians(100.0), GuardParams(blind_cells=spec.blind_cells,
-                                                  grow_m=spec.grow_m)) \
-        if spec.body_guard else None
-    pivot = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
-                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
-                      GuardParams(margin_m=0.02, hold_s=0.4, grow_m=spec.grow_m)) \
+
+    def body_guard(params: GuardParams) -> BodyGuard:
+        return BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                         (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m,
+                         math.radians(100.0), params)
+
+    guard = None
+    if spec.body_guard:
+        guard = body_guard(GuardParams(blind_cells=spec.blind_cells, grow_m=spec.grow_m))
+    elif spec.touch_guard:  # touched cells only: any number of unconfirmed ones, no sensing
+        guard = body_guard(GuardParams(margin_m=0.02, unknown_cells=1 << 30))
+    pivot = body_guard(GuardParams(margin_m=0.02, hold_s=0.4, grow_m=spec.grow_m)) \
         if spec.pivot_guard else None
-    touch = BodyGuard(world, rc.length_m, rc.width_m, rc.accel_max_mps2,
-                      (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100.0),
-                      GuardParams(margin_m=0.02, unknown_cells=1 << 30)) \
-        if spec.touch_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
-                 gate_obj, guard, pivot, spec.sense_lean, spec.mid_arm, touch,
-                 TrailRecovery() if spec.recovery else None), goals
+                 gate_obj, guard, pivot, spec.sense_lean, spec.mid_arm,
+                 TrailRecovery() if spec.recovery else None,
+                 guard_senses=spec.body_guard), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

@@ -85,10 +85,6 @@ class TrailRecovery:
         """Whether a recovery is under way."""
         return self._active
 
-    def trail(self) -> list[tuple[float, float]]:
-        """The trail points kept, oldest first."""
-        return list(self._trail)
-
     def _record(self, t_s: float, x: float, y: float) -> None:
         if not self._trail or math.hypot(x - self._trail[-1][0],
                                          y - self._trail[-1][1]) >= self.params.spacing_m:

@@ -49,6 +49,9 @@ def test_spec_check():
         ExploreSpecIn(policy="m3").check()
     with pytest.raises(InputError, match="seed"):
         ExploreSpecIn(seed=-1).check()
+    with pytest.raises(InputError, match="touch_guard"):
+        ExploreSpecIn(touch_guard=True).check()  # the body guard is on by default
+    ExploreSpecIn(touch_guard=True, body_guard=False).check()
     with pytest.raises(InputError, match="egress"):
         run_explore(ExploreSpecIn(course="figure8"), CFG)
 
