@@ -261,6 +261,22 @@ class MetricsConfig:
     tt_terrain_weight_m: float = _f(_non_negative, "margin penalty per unit of terrain τ̂")
 
 
+def _open_unit_span(v: float) -> str | None:
+    return None if -1 < v < 1 else "must be in (-1, 1)"
+
+
+@dataclass(frozen=True, slots=True)
+class SimOdometryConfig:
+    """The built-in simulator's odometry errors (:class:`tacplan.sim.robot.OdometryParams`;
+    the robot's own odometry ignores this section)."""
+
+    scale_error: float = _f(_open_unit_span, "distance scale error (fraction)")
+    yaw_scale_error: float = _f(_open_unit_span, "heading scale error (fraction)")
+    yaw_bias_rad_per_m: float = _f(None, "heading bias per metre travelled (rad/m)")
+    distance_noise_frac: float = _f(_non_negative, "distance noise (fraction of |ds|)")
+    yaw_noise_rad_per_sqrt_m: float = _f(_non_negative, "heading noise (rad/√m)")
+
+
 @dataclass(frozen=True, slots=True)
 class Config:
     """The whole resolved configuration."""
@@ -278,6 +294,7 @@ class Config:
     mpc: MpcConfig
     layered: LayeredConfig
     metrics: MetricsConfig
+    sim_odometry: SimOdometryConfig
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (loadable by :func:`load_config`)."""

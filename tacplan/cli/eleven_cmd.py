@@ -76,7 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _sim_endpoint(args: argparse.Namespace) -> int:
     host, port = parse_address(args.udp, "--udp")
     config = load_config(args.config)
-    robot = SimRobot(load_course(args.course), SimParams.from_dict(None),
+    robot = SimRobot(load_course(args.course), SimParams.from_config(config),
                      np.random.default_rng(args.seed), config)
     if not 0 < port < 65535:
         raise InputError(f"--udp {args.udp}: PORT must be in 1..65534 (PORT+1 is the tactile "

@@ -407,7 +407,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     course = load_course(spec.course)
     shortest = shortest_egress_m(course, config)
     rng = np.random.default_rng(spec.seed)
-    sim_params = SimParams.from_dict(None)
+    sim_params = SimParams.from_config(config)
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
     margin = config.rays.horizon_m + 0.5
     world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))

@@ -220,7 +220,7 @@ def run_trial(spec: TrialSpecIn, config: Config,
     spec.check()
     course = load_course(spec.course)
     rng = np.random.default_rng(spec.seed)
-    sim_params = SimParams.from_dict(None)
+    sim_params = SimParams.from_config(config)
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
     start = robot.state()
     alg = algorithm(spec.policy, spec.gate)

@@ -86,6 +86,13 @@ class OdometryParams:
         return params_from_dict(cls, data, where)
 
     @classmethod
+    def from_config(cls, config: Config) -> OdometryParams:
+        """The ``[sim_odometry]`` section of a resolved config."""
+        o = config.sim_odometry
+        return cls(o.scale_error, o.yaw_scale_error, o.yaw_bias_rad_per_m,
+                   o.distance_noise_frac, o.yaw_noise_rad_per_sqrt_m)
+
+    @classmethod
     def perfect(cls) -> OdometryParams:
         """Odometry without any error (odom equals the leg motion exactly)."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0)
@@ -134,6 +141,11 @@ class SimParams:
         parts = {k: c.from_dict(data.get(k), f"{where[:-1]}.{k}]") for k, c in subs.items()}
         return cls(sensor_hz=sc.sensor_hz, angular_accel_max_radps2=sc.angular_accel_max_radps2,
                    collision_margin_m=sc.collision_margin_m, **parts)
+
+    @classmethod
+    def from_config(cls, config: Config) -> SimParams:
+        """The simulator's defaults with the odometry errors of ``[sim_odometry]``."""
+        return cls(odometry=OdometryParams.from_config(config))
 
     def to_dict(self) -> dict[str, Any]:
         """The parameters as the plain nested dict :meth:`from_dict` reads (for recording

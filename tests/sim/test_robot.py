@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from tacplan.config import DEFAULT
-from tacplan.errors import InputError
+from tacplan.config import DEFAULT, loads_config
+from tacplan.errors import ConfigError, InputError
 from tacplan.sim.course import figure8_course, load_course
 from tacplan.sim.robot import OdometryParams, SimParams, SimRobot
 from tacplan.sim.route import PurePursuit, RouteTracker
@@ -98,6 +98,16 @@ def test_perfect_odometry_on_flat_ground_equals_truth():
     s = r.state()
     assert math.hypot(s.odom.x_m - s.true_pose.x_m, s.odom.y_m - s.true_pose.y_m) < 1e-9
     assert s.odom.yaw_rad == pytest.approx(s.true_pose.yaw_rad, abs=1e-9)
+
+
+def test_odometry_errors_come_from_the_config_section():
+    assert SimParams.from_config(DEFAULT) == SimParams()  # default.toml = the defaults
+    zero = DEFAULT.replace("sim_odometry", scale_error=0.0, yaw_scale_error=0.0,
+                           yaw_bias_rad_per_m=0.0, distance_noise_frac=0.0,
+                           yaw_noise_rad_per_sqrt_m=0.0)
+    assert SimParams.from_config(zero).odometry == OdometryParams.perfect()
+    with pytest.raises(ConfigError, match=r"\[sim_odometry\]\.scale_error"):
+        loads_config("[sim_odometry]\nscale_error = 1.5\n", "drift.toml")
 
 
 def test_odometry_drifts_from_truth_and_grows_with_distance():
