@@ -9,7 +9,8 @@ contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
 
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
-[--[no-]touch-guard] [--blind N] [--grow M] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
+[--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
+[--give-up S|off] [--config FILE] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--wall-close M]
 [--switch R] [--png DIR] [--json FILE]`` (the options of :class:`ExploreSpecIn` and
 :class:`FrontierParams` of those names; unset: the explore defaults; measurements in
@@ -25,7 +26,7 @@ import json
 import statistics
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -41,6 +42,19 @@ def _med(xs: list[float]) -> float | None:
 
 def _fmt(x: float | None, f: str = ".2f") -> str:
     return "n/a" if x is None else format(x, f)
+
+
+class _Off:
+    """An option set to ``off`` (None in the spec), apart from one left unset."""
+
+
+OFF = _Off()
+
+
+def _or_off(kind):
+    def parse(text: str):
+        return OFF if text == "off" else kind(text)
+    return parse
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,6 +82,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="body guard blind_cells (ExploreSpecIn.blind_cells)")
     ap.add_argument("--grow", type=float, default=None,
                     help="guards' grow_m (ExploreSpecIn.grow_m)")
+    ap.add_argument("--reverse-blind", type=_or_off(int), default=None, metavar="N|off",
+                    help="guards' reverse_blind_cells (ExploreSpecIn.reverse_blind)")
+    ap.add_argument("--guard-recovery", action=on_off, default=None,
+                    help="ExploreSpecIn.guard_recovery")
+    ap.add_argument("--give-up", type=_or_off(float), default=None, metavar="S|off",
+                    help="ExploreSpecIn.recovery_give_up_s")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")
     ap.add_argument("--lean", action=on_off, default=None, help="ExploreSpecIn.sense_lean")
     ap.add_argument("--mid-arm", type=float, nargs=2, default=None,
@@ -75,8 +95,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-mid-arm", action="store_true", help="ExploreSpecIn.mid_arm = None")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="a config file over the defaults (e.g. [sim.odometry] to change drift)")
     args = ap.parse_args(argv)
-    cfg = load_config(None)
+    cfg = load_config(args.config)
     rows: list[dict] = []
     for course in args.course:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
@@ -93,25 +115,37 @@ def main(argv: list[str] | None = None) -> int:
                                       ("recovery", args.recovery),
                                       ("blind_cells", args.blind),
                                       ("grow_m", args.grow),
+                                      ("reverse_blind", args.reverse_blind),
+                                      ("guard_recovery", args.guard_recovery),
+                                      ("recovery_give_up_s", args.give_up),
                                       ("inflation_m", args.inflation),
                                       ("switch_ratio", args.switch)) if v is not None}
+            opts = {k: None if v is OFF else v for k, v in opts.items()}
             if args.mid_arm is not None:
                 opts["mid_arm"] = tuple(args.mid_arm)
             if args.no_mid_arm:
                 opts["mid_arm"] = None
+            last: deque[str] = deque(maxlen=42)  # the binding limits of the last 0.5 s
+
+            def on_tick(r, last=last) -> None:
+                if r.limit is not None:
+                    last.append(f"{r.limit.source}" + ("-rev" if r.command.v_mps < 0 else ""))
+
             res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
-                                            frontiers=fp, **opts), cfg)
+                                            frontiers=fp, **opts), cfg, on_tick=on_tick)
             m = res.metrics
             row = {"course": course, "seed": seed, "end": res.end, "success": m.success,
                    "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,
                    "explored_area_m2": m.explored_area_m2,
                    "contacts_per_m": m.base.contacts_per_m, "distance_m": m.base.distance_m,
                    "sim_s": res.sim_time_s, "end_xy": [float(v) for v in res.true_xy[-1, 1:]],
-                   "wall_s": time.perf_counter() - t0}
+                   "wall_s": time.perf_counter() - t0,
+                   "last_limit": Counter(last).most_common(1)[0][0] if last else None}
             rows.append(row)
             print(f"{course:<14} seed {seed:>2}: {res.end:<15} t {res.sim_time_s:6.1f} s  "
                   f"ratio {_fmt(m.path_ratio)}  at ({row['end_xy'][0]:.2f}, "
-                  f"{row['end_xy'][1]:.2f})  wall {row['wall_s']:.0f} s", flush=True)
+                  f"{row['end_xy'][1]:.2f})  wall {row['wall_s']:.0f} s  last {row['last_limit']}",
+                  flush=True)
             if args.png is not None:
                 from tacplan.plot import draw_trial
                 args.png.mkdir(parents=True, exist_ok=True)

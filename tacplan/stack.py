@@ -406,9 +406,12 @@ class Stack:
                  gate: SpeedGate | None = None, guard: BodyGuard | None = None,
                  pivot: BodyGuard | None = None, sense_lean: bool = False,
                  mid_arm: tuple[float, float] | None = None,
-                 recovery: TrailRecovery | None = None, guard_senses: bool = True) -> None:
+                 recovery: TrailRecovery | None = None, guard_senses: bool = True,
+                 recovery_guarded: bool = False) -> None:
         self.config = config
         self.recovery = recovery
+        # the recovery's command goes through the pivot and body guards (else it overrides)
+        self.recovery_guarded = recovery_guarded
         self.guard_senses = guard_senses  # the guard aims the tentacle (Stack._sense)
         self.mid_arm = mid_arm
         self._kin = TentacleKinematics(config.tentacle)
@@ -528,8 +531,13 @@ class Stack:
                     limit = SpeedLimit(cap, gate_res.limit.source, gate_res.limit.reason)
                     command = Command(min(command.v_mps, cap), command.omega_radps,
                                       command.tentacle)
+            recovering = False
+            if self.recovery is not None and self.recovery_guarded:
+                command, limit = self._recover(state.t_s, pose, command, limit)
+                recovering = self.recovery.active
             if self.pivot is not None:
-                command = self._pivot_turn(state, command)
+                command = (self._pivot_check(state, command) if recovering else
+                           self._pivot_turn(state, command))
             sensing = self.guard is not None and self.guard_senses
             if self.sense_lean and not sensing:
                 command = Command(command.v_mps, command.omega_radps,
@@ -544,16 +552,8 @@ class Stack:
                     limit = SpeedLimit(max(guard_res.v_mps, 0.0), "guard",
                                        "back off" if guard_res.backoff else
                                        "unconfirmed" if sensing else "touched")
-            if self.recovery is not None:
-                was = self.recovery.active
-                back = self.recovery.update(state.t_s, pose)
-                if back is not None:
-                    if not was and gl is not None:  # the goal that led here is dropped
-                        goal = gl.goals.current()
-                        if goal is not None:
-                            gl.goals.failed(PlanStatus.NO_PATH, goal)
-                    command = Command(back[0], back[1], command.tentacle)
-                    limit = SpeedLimit(0.0, "recovery", "stalled: back along the trail")
+            if self.recovery is not None and not self.recovery_guarded:
+                command, limit = self._recover(state.t_s, pose, command, limit)
             if state.body_contact:
                 self._reflex_until = state.t_s + self.config.layered.reflex_s
             if state.t_s < self._reflex_until:
@@ -569,6 +569,23 @@ class Stack:
         return TickResult(command, update, rays, guidance, decision, limit, fault,
                           time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex,
                           guard_res)
+
+    def _recover(self, t_s: float, pose, command: Command, limit: SpeedLimit
+                 ) -> tuple[Command, SpeedLimit]:
+        """The trail recovery's command in place of ``command`` while it runs (the goal that
+        led to the stall is dropped when it starts)."""
+        assert self.recovery is not None
+        was = self.recovery.active
+        back = self.recovery.update(t_s, pose)
+        if back is None:
+            return command, limit
+        gl = self.global_layer
+        if not was and gl is not None:  # the goal that led here is dropped
+            goal = gl.goals.current()
+            if goal is not None:
+                gl.goals.failed(PlanStatus.NO_PATH, goal)
+        return (Command(back[0], back[1], command.tentacle),
+                SpeedLimit(0.0, "recovery", "stalled: back along the trail"))
 
     def _mark_mid_arm(self, t_s: float, pose, samples: list[TactileSample]) -> None:
         """Mid-arm contacts as touched cells (explore, ``mid_arm = (bend_min_rad, frac)``):
@@ -613,7 +630,7 @@ class Stack:
         if t < self._pivot_back_until:
             back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
                                state.omega_radps)
-            if back.occupied == 0:
+            if back.occupied == 0 and pivot.reverse_ok(back):
                 return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
             self._pivot_back_until = -math.inf
         if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
@@ -638,12 +655,23 @@ class Stack:
         back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
                            state.omega_radps)
         self._pivot_blocked = set()
-        if back.occupied == 0:
+        if back.occupied == 0 and pivot.reverse_ok(back):
             self._pivot_back_until = t + self.PIVOT_BACK_S
             self._pivot_sign = 0.0
             return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
         self._pivot_sign = sign
         return Command(command.v_mps, sign * w, command.tentacle)
+
+    def _pivot_check(self, state: RobotState, command: Command) -> Command:
+        """A turn in place of the trail recovery (a servo onto its trail: no held
+        direction) that would swing the body into a touched cell is not made: the body
+        stands (and the recovery gives up when it makes no progress)."""
+        assert self.pivot is not None
+        if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
+            return command
+        c = self.pivot.check(state.odom, command.v_mps, command.omega_radps, state.v_mps,
+                             state.omega_radps)
+        return command if c.occupied == 0 else Command(0.0, 0.0, command.tentacle)
 
     #: :meth:`lean_sweep`: the sweep centre leans this share of the turn, at most LEAN_MAX.
     LEAN_GAIN = 0.6

@@ -54,7 +54,7 @@ from tacplan.live import LiveOptions
 from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
-from tacplan.local.recovery import TrailRecovery
+from tacplan.local.recovery import RecoveryParams, TrailRecovery
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
@@ -228,6 +228,10 @@ class ExploreSpecIn:
     recovery: bool = True  # a stalled body goes back along its trail, the goal dropped
     blind_cells: int | None = None  # body guard: swept unknown cells out of the arm's reach
     grow_m: float = 0.0  # body and pivot guards: unknown cells this near a contact block
+    reverse_blind: int | None = 3  # guards: a reversing motion sweeps at most this many
+    #                                unknown cells out of the arm's reach (None: any)
+    guard_recovery: bool = True  # the recovery's commands go through the pivot/body guards
+    recovery_give_up_s: float | None = 1.5  # a recovery making no progress this long ends
     inflation_m: float | None = None  # None: [layered] inflation_m
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
@@ -255,6 +259,8 @@ class ExploreSpecIn:
                              "is the body guard on touched cells only, without sensing)")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
+        if self.reverse_blind is not None and not self.reverse_blind >= 0:
+            raise InputError(f"reverse_blind {self.reverse_blind}: must be >= 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -349,6 +355,11 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       touched cells);
     - ``recovery`` (on): :class:`~tacplan.local.recovery.TrailRecovery` (a body that stalls
       4 s goes back 0.3 m along its own trail, and the goal that led there is dropped);
+      ``guard_recovery`` (on): its commands go through the pivot guard's swept check (no
+      held direction: :meth:`Stack._pivot_check`) and the body guard instead of overriding
+      them, and it gives up after ``recovery_give_up_s`` (1.5 s) without progress;
+    - ``reverse_blind`` (3): the guards reverse only over known ground (at most 3 swept
+      unknown cells out of the arm's reach; :meth:`BodyGuard.reverse_ok`);
     - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
@@ -362,9 +373,14 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     With the stuck rule fixed, seeds 0–5: that set plus the recovery 2/6, 2/5, —; plus the
     touch guard 4/6, 3/6, 2/6; plus the body guard instead (the defaults) **4/6, 4/6, 3/6**;
     plus ``blind_cells = 6`` 2/5 on the maze (seeds 0–12: 8/13 against 11/13; room seeds
-    0–9 4/10 against 5/10); ``grow_m = 0.06``: room seeds 0–9 5/10 (the same). The defaults
-    on seeds 0–19: **9/20, 16/20, 5/20** (``docs/explore.md`` has the table and what the
-    failures are)."""
+    0–9 4/10 against 5/10); ``grow_m = 0.06``: room seeds 0–9 5/10 (the same). Those
+    defaults on seeds 0–19: 9/20, 16/20, 5/20 with 9, 4, 10 body collisions; of the 8
+    collisions on room and dog-leg seeds 0–9, 4 came in the (then unguarded) trail
+    recovery and 2 in pivot back-offs reversing over never-touched ground. Guarding those
+    (``reverse_blind``, ``guard_recovery``, ``recovery_give_up_s``: the defaults now):
+    **12/20, 15/20, 6/20** with 3, 3, 2 body collisions — the failures became ``stuck``
+    (4, 2, 10). ``reverse_blind`` alone (recovery unguarded): room seeds 0–9 4/10
+    (``docs/explore.md`` has the table and what the failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
@@ -387,15 +403,20 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
 
     guard = None
     if spec.body_guard:
-        guard = body_guard(GuardParams(blind_cells=spec.blind_cells, grow_m=spec.grow_m))
+        guard = body_guard(GuardParams(blind_cells=spec.blind_cells, grow_m=spec.grow_m,
+                                       reverse_blind_cells=spec.reverse_blind))
     elif spec.touch_guard:  # touched cells only: any number of unconfirmed ones, no sensing
-        guard = body_guard(GuardParams(margin_m=0.02, unknown_cells=1 << 30))
-    pivot = body_guard(GuardParams(margin_m=0.02, hold_s=0.4, grow_m=spec.grow_m)) \
+        guard = body_guard(GuardParams(margin_m=0.02, unknown_cells=1 << 30,
+                                       reverse_blind_cells=spec.reverse_blind))
+    pivot = body_guard(GuardParams(margin_m=0.02, hold_s=0.4, grow_m=spec.grow_m,
+                                   reverse_blind_cells=spec.reverse_blind)) \
         if spec.pivot_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
                  gate_obj, guard, pivot, spec.sense_lean, spec.mid_arm,
-                 TrailRecovery() if spec.recovery else None,
-                 guard_senses=spec.body_guard), goals
+                 TrailRecovery(RecoveryParams(give_up_s=spec.recovery_give_up_s))
+                 if spec.recovery else None,
+                 guard_senses=spec.body_guard,
+                 recovery_guarded=spec.guard_recovery), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

@@ -21,7 +21,11 @@ that, waiting or not: sensing cannot confirm them, so another motion (an arc, th
 along the trail) must be found. With ``grow_m > 0`` (0 by default) the UNKNOWN cells within
 ``grow_m`` of an OCCUPIED one count as OCCUPIED: contacts are points on extended
 obstacles, and the ground beside a touched corner that no sweep has cleared is most likely
-more of it.
+more of it. With ``reverse_blind_cells`` set (None by default), a reversing motion — a
+back-off, or a command with ``v < 0`` — may sweep at most that many UNKNOWN cells out of the
+arm's reach: nothing behind the body is sensed, so it reverses only over ground it has stood
+on or swept (:meth:`BodyGuard.reverse_ok`; the stack's pivot back-off uses it too). The
+back-off's premise, that the ground behind is the trail, fails after a turn in place.
 
 **Choice.** When the wanted command is safe it goes out unchanged. Otherwise the guard takes
 the safe candidate nearest it — ``ω`` in {ω, ω/2, ω/4, 0} × ``v`` in {v, v_creep, v_creep/2,
@@ -63,12 +67,15 @@ class GuardParams:
     sense_wait_s: float = 1.5
     blind_cells: int | None = None
     grow_m: float = 0.0
+    reverse_blind_cells: int | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.grow_m) and self.grow_m >= 0):
             raise InputError(f"body guard grow_m = {self.grow_m!r}: out of range")
-        if self.blind_cells is not None and not self.blind_cells >= 0:
-            raise InputError(f"body guard blind_cells = {self.blind_cells!r}: out of range")
+        for name in ("blind_cells", "reverse_blind_cells"):
+            v = getattr(self, name)
+            if v is not None and not v >= 0:
+                raise InputError(f"body guard {name} = {v!r}: out of range")
         for name, ok in (("margin_m", self.margin_m >= 0), ("hold_s", self.hold_s > 0),
                          ("alpha_radps2", self.alpha_radps2 > 0),
                          ("unknown_cells", self.unknown_cells >= 0),
@@ -209,14 +216,23 @@ class BodyGuard:
         return SweptCheck(int(np.count_nonzero(occupied)), int(np.count_nonzero(unknown)),
                           np.column_stack([gx[unknown], gy[unknown]]), blind)
 
-    def safe(self, c: SweptCheck) -> bool:
+    def safe(self, c: SweptCheck, v_mps: float = 0.0) -> bool:
         """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
         once the tentacle has been aimed at them for ``sense_wait_s``); with
-        ``blind_cells`` set, also at most that many UNKNOWN cells the arm cannot reach."""
+        ``blind_cells`` set, also at most that many UNKNOWN cells the arm cannot reach;
+        reversing (``v_mps < 0``), also :meth:`reverse_ok`."""
         p = self.params
         return c.occupied == 0 and (self._tolerate_unknown or
                                     c.unknown <= p.unknown_cells) and \
-            (p.blind_cells is None or c.blind <= p.blind_cells)
+            (p.blind_cells is None or c.blind <= p.blind_cells) and \
+            (v_mps >= 0.0 or self.reverse_ok(c))
+
+    def reverse_ok(self, c: SweptCheck) -> bool:
+        """A reversing motion's check passes ``reverse_blind_cells``: it sweeps at most that
+        many UNKNOWN cells the arm cannot reach (always true when that is None). Behind the
+        body nothing can be sensed; only ground it has stood on or swept is known."""
+        r = self.params.reverse_blind_cells
+        return r is None or c.blind <= r
 
     def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
                v_mps: float, omega_radps: float) -> GuardResult:
@@ -235,10 +251,10 @@ class BodyGuard:
             self._unknown_since = None
         if t_s < self._backoff_until:
             back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
-            if self.safe(back):
+            if self.safe(back, -p.backoff_v_mps):
                 return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
             self._backoff_until = -math.inf
-        if self.safe(wanted):
+        if self.safe(wanted, v_mps):
             return GuardResult(v_mps, omega_radps, False, False, wanted)
         vs = sorted({v_mps, min(v_mps, p.v_creep_mps), min(v_mps, 0.5 * p.v_creep_mps),
                      p.v_creep_mps, 0.0}, reverse=True)
@@ -247,10 +263,10 @@ class BodyGuard:
                         for v in vs for w in ws if (v, w) != (v_mps, omega_radps)
                         and (v, w) != (0.0, 0.0))
         for _, v, w in cands:
-            if self.safe(self.check(pose, v, w, *cur)):
+            if self.safe(self.check(pose, v, w, *cur), v):
                 return GuardResult(v, w, True, False, wanted)
         back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
-        if self.safe(back):
+        if self.safe(back, -p.backoff_v_mps):
             self._backoff_until = t_s + p.backoff_s
             return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
         return GuardResult(0.0, 0.0, True, False, wanted)

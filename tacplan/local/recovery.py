@@ -12,10 +12,15 @@ of that point from the end of the body facing it, clamped to ``omega_max_radps``
 ``v_mps·max(0, cos φ)``): in reverse when the trail lies behind, forward when the body
 had turned round to face it (no turn in place to bring the rear round), then hands the
 command back and reports the recovery so the caller can drop the goal that led there.
-A recovery ends early after ``max_s``. After one, the stall clock restarts; the rest of
+A recovery ends early after ``max_s``, and — with ``give_up_s`` set (None by default) —
+when it has made no progress (moved ``PROGRESS_M`` or turned ``PROGRESS_RAD``) for
+``give_up_s``: the guards refuse its way back (the stack's ``recovery_guarded``) and the
+body should not sit out ``max_s`` waiting. After one, the stall clock restarts; the rest of
 the trail stays for the next.
 
-Measured alternatives (``bench/bench_explore.py``, explore defaults otherwise):
+Measured alternatives (``bench/bench_explore.py``, explore defaults otherwise; "this"
+is the trail recovery as it was then, overriding the guards — the guarded one with
+``give_up_s`` is measured in :func:`tacplan.experiments.explore.build_explore_stack`):
 
 - checking the way back against touched cells and stopping when it meets one: room-clutter
   seeds 0–3 2/4 → 1/4 (the stalls became ``stuck``);
@@ -53,6 +58,7 @@ class RecoveryParams:
     spacing_m: float = 0.02
     keep_m: float = 3.0
     max_s: float = 8.0
+    give_up_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("stall_s", "stall_m", "back_m", "v_mps", "lookahead_m", "gain",
@@ -60,12 +66,19 @@ class RecoveryParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"recovery {name} = {v!r}: must be finite and > 0")
+        if self.give_up_s is not None and not (math.isfinite(self.give_up_s) and
+                                               self.give_up_s > 0):
+            raise InputError(f"recovery give_up_s = {self.give_up_s!r}: must be finite and > 0")
         if self.keep_m < self.back_m:
             raise InputError(f"recovery keep_m = {self.keep_m} < back_m = {self.back_m}")
 
 
 class TrailRecovery:
     """The trail and the stall watch of one run (module docstring)."""
+
+    #: Progress of a recovery for ``give_up_s``: moved this far (m) or turned this much (rad).
+    PROGRESS_M = 0.01
+    PROGRESS_RAD = 0.1
 
     def __init__(self, params: RecoveryParams | None = None) -> None:
         self.params = params if params is not None else RecoveryParams()
@@ -78,6 +91,8 @@ class TrailRecovery:
         self._backed_m = 0.0
         self._last: tuple[float, float] | None = None
         self._ahead: bool | None = None  # the trail lies ahead of the body (it turned round)
+        self._progress: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # t x y yaw
+        self.given_up = 0
         self.recoveries = 0
 
     @property
@@ -114,8 +129,14 @@ class TrailRecovery:
             while len(self._trail) > 1 and math.hypot(
                     self._trail[-1][0] - x, self._trail[-1][1] - y) < p.lookahead_m:
                 self._trail.pop()
+            _, px, py, pyaw = self._progress
+            if (math.hypot(x - px, y - py) >= self.PROGRESS_M or
+                    abs(math.remainder(pose.yaw_rad - pyaw, 2 * math.pi)) >= self.PROGRESS_RAD):
+                self._progress = (t_s, x, y, pose.yaw_rad)
+            blocked = p.give_up_s is not None and t_s - self._progress[0] >= p.give_up_s
+            self.given_up += blocked
             if (self._backed_m >= p.back_m or t_s - self._started_s >= p.max_s
-                    or len(self._trail) < 2):
+                    or len(self._trail) < 2 or blocked):
                 self._active = False
                 self._hist.clear()  # the stall clock restarts; the rest of the trail stays
                 return None
@@ -136,6 +157,7 @@ class TrailRecovery:
             self._backed_m = 0.0
             self._last = (x, y)
             self._ahead = None
+            self._progress = (t_s, x, y, pose.yaw_rad)
             self.recoveries += 1
             return self.update(t_s, pose)
         return None

@@ -14,6 +14,7 @@ from tacplan.experiments.explore import (
     EXPLORE_POLICIES,
     ExploreSpecIn,
     FrontierGoals,
+    build_explore_stack,
     run_explore,
     shortest_egress_m,
 )
@@ -21,7 +22,7 @@ from tacplan.maps.world import WorldModel
 from tacplan.planners.costs import CostField, CostParams
 from tacplan.sim.course import load_course
 from tacplan.sim.geometry import point_in_polygon
-from tacplan.types import PlanStatus, Pose2
+from tacplan.types import Command, PlanStatus, Pose2, RobotState
 
 CFG = load_config(None)
 COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
@@ -52,8 +53,34 @@ def test_spec_check():
     with pytest.raises(InputError, match="touch_guard"):
         ExploreSpecIn(touch_guard=True).check()  # the body guard is on by default
     ExploreSpecIn(touch_guard=True, body_guard=False).check()
+    with pytest.raises(InputError, match="reverse_blind"):
+        ExploreSpecIn(reverse_blind=-1).check()
     with pytest.raises(InputError, match="egress"):
         run_explore(ExploreSpecIn(course="figure8"), CFG)
+
+
+@pytest.mark.parametrize("wall_y", [0.19, 0.6])
+def test_guarded_recovery_turns_in_place_only_clear_of_touched_cells(wall_y):
+    """With ``guard_recovery`` the recovery's turn in place goes through the pivot guard's
+    swept check without its held direction: beside a wall 0.19 m from the body centre
+    (0.05 m off its side) any turn swings a front corner into it within the check's
+    0.4 s and is not made; 0.6 m off, the turn goes out as asked."""
+    from tacplan.maps.grid import GridGeometry
+
+    world = WorldModel(CFG, GridGeometry(0.025, -2.0, -2.0, 160, 160))
+    world.mark_free(np.arange(world.geometry.size), -3.0)
+    x = np.linspace(-1.0, 1.0, 81)
+    for _ in range(2):
+        world.add_contact_points(0.0, x, np.full_like(x, wall_y))
+    stack, _ = build_explore_stack(CFG, world, ExploreSpecIn(guard_recovery=True,
+                                                             reverse_blind=3))
+    assert stack.recovery_guarded and stack.guard.params.reverse_blind_cells == 3
+    state = RobotState(10.0, Pose2(0.0, 0.0, 0.0), 0.0, 0.0, 0.0)
+    for w in (0.6, -0.6):
+        out = stack._pivot_check(state, Command(0.0, w))
+        assert (out.v_mps, out.omega_radps) == ((0.0, 0.0) if wall_y < 0.3 else (0.0, w))
+    drive = Command(0.08, 0.2)  # not a turn in place: left to the body guard
+    assert stack._pivot_check(state, drive) == drive
 
 
 def test_frontier_goals_choose_keep_and_ban():
@@ -88,9 +115,9 @@ def _trial(name: str, seed: int, limit_s: float):
     return res
 
 
-@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 1, 80.0),
-                                               ("room-clutter", 4, 60.0),
-                                               ("dogleg-rubble", 2, 100.0)])
+@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 14, 60.0),
+                                               ("room-clutter", 14, 45.0),
+                                               ("dogleg-rubble", 3, 90.0)])
 def test_explore_reaches_the_egress(name, seed, limit_s):
     res = _trial(name, seed, limit_s)
     m = res.metrics

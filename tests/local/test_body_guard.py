@@ -31,13 +31,10 @@ def _free_all(guard: BodyGuard) -> None:
     guard.world.mark_free(np.arange(guard.world.geometry.size), -3.0)
 
 
-def _oracle_occupied(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
-    """Occupied cells whose centre lies in the grown box at some rollout pose and not at
-    the start pose: brute force over every cell of the grid."""
-    g = guard.world.geometry
-    occ = guard.world.occupancy
-    jy, jx = np.nonzero(occ.logodds > occ.l_occupied)
-    cx, cy = g.cell_centre(jx, jy)
+def _swept(guard: BodyGuard, pose: Pose2, v: float, w: float, cx: np.ndarray,
+           cy: np.ndarray) -> np.ndarray:
+    """Which of the points ``(cx, cy)`` lie in the grown box at some rollout pose and not
+    at the start pose: brute force, pose by pose."""
     px, py, pth = rollout(pose, 0.0, 0.0, v, w, guard.params.hold_s, guard.accel_mps2,
                           guard.params.alpha_radps2)
 
@@ -49,7 +46,16 @@ def _oracle_occupied(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
     hit = np.zeros(len(cx), bool)
     for x, y, yaw in zip(px, py, pth, strict=True):
         hit |= inside(x, y, yaw)
-    return int(np.count_nonzero(hit & ~inside(pose.x_m, pose.y_m, pose.yaw_rad)))
+    return hit & ~inside(pose.x_m, pose.y_m, pose.yaw_rad)
+
+
+def _oracle_occupied(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
+    """Occupied swept cells (:func:`_swept`), by brute force over every cell of the grid."""
+    g = guard.world.geometry
+    occ = guard.world.occupancy
+    jy, jx = np.nonzero(occ.logodds > occ.l_occupied)
+    cx, cy = g.cell_centre(jx, jy)
+    return int(np.count_nonzero(_swept(guard, pose, v, w, cx, cy)))
 
 
 @settings(max_examples=25, deadline=None)
@@ -122,3 +128,58 @@ def test_boxed_in_the_guard_sends_only_what_keeps_clear():
     assert _oracle_occupied(guard, pose, res.v_mps, res.omega_radps) == 0
     for v, w in ((0.3, 0.5), (0.1, 0.0), (-0.06, 0.0), (0.0, 1.2)):
         assert not guard.safe(guard.check(pose, v, w))
+
+
+def _oracle_blind(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
+    """Unknown swept cells out of the arm's reach, by brute force over the grid."""
+    g = guard.world.geometry
+    occ = guard.world.occupancy
+    jy, jx = np.mgrid[:g.ny, :g.nx]
+    jy, jx = jy.ravel(), jx.ravel()
+    cx, cy = g.cell_centre(jx, jy)
+    lo = occ.logodds[jy, jx]
+    swept = _swept(guard, pose, v, w, cx, cy)
+    unknown = swept & (lo >= occ.l_free) & (lo <= occ.l_occupied)
+    c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    mx = pose.x_m + c * guard.mount_xy_m[0] - s * guard.mount_xy_m[1]
+    my = pose.y_m + s * guard.mount_xy_m[0] + c * guard.mount_xy_m[1]
+    bearing = np.array([math.remainder(b - pose.yaw_rad, 2 * math.pi)
+                        for b in np.arctan2(cy - my, cx - mx)])
+    reach = (np.hypot(cx - mx, cy - my) <= guard.reach_m) & \
+        (np.abs(bearing) <= guard.joint_limit_rad)
+    return int(np.count_nonzero(unknown & ~reach))
+
+
+def _trail(guard: BodyGuard, yaw: float, length_m: float) -> Pose2:
+    """The body drove ``length_m`` straight along ``yaw`` to the origin: its footprints
+    are known ground, nothing else is."""
+    for s in np.arange(-length_m, 1e-9, 0.01):
+        guard.world.mark_footprint(Pose2(s * math.cos(yaw), s * math.sin(yaw), yaw))
+    return Pose2(0.0, 0.0, yaw)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(-0.12, 0.12), st.floats(-1.0, 1.0), st.floats(-math.pi, math.pi),
+       st.floats(0.0, 0.6))
+def test_blind_cells_of_a_motion_match_brute_force(v, w, yaw, trail_m):
+    guard = _guard()
+    pose = _trail(guard, yaw, trail_m)
+    assert guard.check(pose, v, w).blind == _oracle_blind(guard, pose, v, w)
+
+
+def test_reversing_goes_only_over_ground_the_body_has_stood_on():
+    guard = _guard(GuardParams(reverse_blind_cells=3))
+    pose = _trail(guard, 0.0, 0.6)
+    back = guard.check(pose, -0.06, 0.0)
+    assert back.occupied == 0 and guard.reverse_ok(back) and guard.safe(back, -0.06)
+    # turned a quarter round on the spot: behind the body now is ground never stood on
+    turned = Pose2(0.0, 0.0, 0.5 * math.pi)
+    guard.world.mark_footprint(turned)
+    back = guard.check(turned, -0.06, 0.0)
+    assert back.occupied == 0 and back.blind > 3
+    assert not guard.reverse_ok(back) and not guard.safe(back, -0.06)
+    assert guard.safe(back)  # the same cells driving forward: the arm can sense those
+    res = guard.filter(0.0, turned, 0.0, 0.0, -0.06, 0.0)
+    assert res.changed and res.v_mps >= 0.0
+    # without the rule (the default) the blind back-off passes
+    assert _guard().reverse_ok(back)

@@ -133,3 +133,35 @@ def test_a_body_turned_round_goes_back_along_the_trail_forward():
         cmd = rec.update(t, p)
         assert _dist_to_polyline(trail, p.x_m, p.y_m) < 0.02
     assert x0 - p.x_m == pytest.approx(0.3, abs=0.03)
+
+
+@pytest.mark.parametrize("give_up", [None, 1.5])
+def test_a_recovery_held_in_place_gives_up_after_give_up_s(give_up):
+    """The guards refuse every motion the recovery asks for (the body does not move): with
+    ``give_up_s`` it hands back after that long without progress, else it runs to
+    ``max_s``; a recovery that does move is never given up."""
+    rec = TrailRecovery(RecoveryParams(give_up_s=give_up))
+    t, p, _ = _drive(rec, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    while rec.update(t, p) is None:
+        t += DT
+    t0 = t
+    while rec.update(t, p) is not None:  # held: the pose never changes
+        t += DT
+    held = t - t0
+    if give_up is None:
+        assert held == pytest.approx(rec.params.max_s, abs=2 * DT)
+        assert rec.given_up == 0
+    else:
+        assert held == pytest.approx(give_up, abs=2 * DT)
+        assert rec.given_up == 1
+    # a free recovery under give_up_s runs to back_m as before
+    free = TrailRecovery(RecoveryParams(give_up_s=1.5, back_m=0.3))
+    t, p, _ = _drive(free, 0.2, 0.0, 3.0, 0.0, Pose2(0.0, 0.0, 0.0))
+    while (cmd := free.update(t, p)) is None:
+        t += DT
+    x0 = p.x_m
+    while cmd is not None:
+        p = _step(p, *cmd)
+        t += DT
+        cmd = free.update(t, p)
+    assert x0 - p.x_m == pytest.approx(0.3, abs=0.03) and free.given_up == 0
