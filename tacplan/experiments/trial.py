@@ -144,8 +144,8 @@ class StuckDetector:
         for q in self._ext:
             while q[0][0] < i0:
                 q.popleft()
-        if t_s - t_old < self.window_s:
-            return False
+        if t_old > t_s - self.window_s:  # the window's start, compared as stuck_onsets does
+            return False  # (not t_s - t_old < window: the two differ by a rounding)
         (_, xmin), (_, xmax), (_, ymin), (_, ymax) = (q[0] for q in self._ext)
         return max(xmax - x_old, x_old - xmin, ymax - y_old, y_old - ymin) < self.distance_m
 

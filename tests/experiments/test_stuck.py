@@ -4,7 +4,7 @@ brute-force reading of the definition, and the round trip that end points alone 
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tacplan.experiments.metrics import stuck_onsets
@@ -26,6 +26,8 @@ def _brute(t: np.ndarray, p: np.ndarray, window: float, d: float) -> np.ndarray:
 @given(steps=st.lists(st.tuples(st.floats(-0.03, 0.03), st.floats(-0.03, 0.03),
                                 st.floats(0.05, 0.5)), min_size=2, max_size=120),
        window=st.floats(0.5, 5.0), d=st.floats(0.01, 0.2))
+# found by hypothesis: 2.0 - 0.5000000000000001 rounds to 1.5, while 2.0 - 1.5 < window
+@example(steps=[(0.0, 0.0, 0.5)] * 4, window=0.5000000000000001, d=0.125)
 def test_online_and_offline_agree_with_brute_force(steps, window, d):
     a = np.array(steps)
     t = np.cumsum(a[:, 2])
