@@ -633,7 +633,7 @@ class Stack:
             if back.occupied == 0 and pivot.reverse_ok(back):
                 return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
             self._pivot_back_until = -math.inf
-        if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
+        if not self._turns_in_place(command):
             self._pivot_sign = 0.0
             self._pivot_blocked = set()
             return command
@@ -662,12 +662,17 @@ class Stack:
         self._pivot_sign = sign
         return Command(command.v_mps, sign * w, command.tentacle)
 
+    @classmethod
+    def _turns_in_place(cls, command: Command) -> bool:
+        """A command slower than ``PIVOT_V_MPS`` that turns."""
+        return command.v_mps < cls.PIVOT_V_MPS and command.omega_radps != 0.0
+
     def _pivot_check(self, state: RobotState, command: Command) -> Command:
         """A turn in place of the trail recovery (a servo onto its trail: no held
         direction) that would swing the body into a touched cell is not made: the body
         stands (and the recovery gives up when it makes no progress)."""
         assert self.pivot is not None
-        if not (command.v_mps < self.PIVOT_V_MPS and command.omega_radps != 0.0):
+        if not self._turns_in_place(command):
             return command
         c = self.pivot.check(state.odom, command.v_mps, command.omega_radps, state.v_mps,
                              state.omega_radps)

@@ -41,7 +41,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from tacplan.errors import InputError
-from tacplan.types import Pose2
+from tacplan.types import Pose2, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,7 +131,7 @@ class TrailRecovery:
                 self._trail.pop()
             _, px, py, pyaw = self._progress
             if (math.hypot(x - px, y - py) >= self.PROGRESS_M or
-                    abs(math.remainder(pose.yaw_rad - pyaw, 2 * math.pi)) >= self.PROGRESS_RAD):
+                    abs(wrap_angle(pose.yaw_rad - pyaw)) >= self.PROGRESS_RAD):
                 self._progress = (t_s, x, y, pose.yaw_rad)
             blocked = p.give_up_s is not None and t_s - self._progress[0] >= p.give_up_s
             self.given_up += blocked
@@ -143,10 +143,9 @@ class TrailRecovery:
             tx, ty = self._trail[-1]
             bearing = math.atan2(ty - y, tx - x)
             if self._ahead is None:  # which end of the body faces the trail: kept throughout
-                front = (bearing - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
-                self._ahead = abs(front) < 0.5 * math.pi
+                self._ahead = abs(wrap_angle(bearing - pose.yaw_rad)) < 0.5 * math.pi
             end = pose.yaw_rad if self._ahead else pose.yaw_rad + math.pi
-            phi = (bearing - end + math.pi) % (2 * math.pi) - math.pi
+            phi = wrap_angle(bearing - end)
             w = min(max(p.gain * phi, -p.omega_max_radps), p.omega_max_radps)
             speed = p.v_mps * max(0.0, math.cos(phi))  # turn that end onto the trail first
             return (speed if self._ahead else -speed, w)

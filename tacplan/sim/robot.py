@@ -88,9 +88,7 @@ class OdometryParams:
     @classmethod
     def from_config(cls, config: Config) -> OdometryParams:
         """The ``[sim_odometry]`` section of a resolved config."""
-        o = config.sim_odometry
-        return cls(o.scale_error, o.yaw_scale_error, o.yaw_bias_rad_per_m,
-                   o.distance_noise_frac, o.yaw_noise_rad_per_sqrt_m)
+        return cls.from_dict(dataclasses.asdict(config.sim_odometry), "[sim_odometry]")
 
     @classmethod
     def perfect(cls) -> OdometryParams:

@@ -18,6 +18,7 @@ from tacplan.experiments.explore import (
     run_explore,
     shortest_egress_m,
 )
+from tacplan.maps.grid import GridGeometry
 from tacplan.maps.world import WorldModel
 from tacplan.planners.costs import CostField, CostParams
 from tacplan.sim.course import load_course
@@ -65,8 +66,6 @@ def test_guarded_recovery_turns_in_place_only_clear_of_touched_cells(wall_y):
     swept check without its held direction: beside a wall 0.19 m from the body centre
     (0.05 m off its side) any turn swings a front corner into it within the check's
     0.4 s and is not made; 0.6 m off, the turn goes out as asked."""
-    from tacplan.maps.grid import GridGeometry
-
     world = WorldModel(CFG, GridGeometry(0.025, -2.0, -2.0, 160, 160))
     world.mark_free(np.arange(world.geometry.size), -3.0)
     x = np.linspace(-1.0, 1.0, 81)
