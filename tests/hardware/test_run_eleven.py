@@ -5,7 +5,7 @@ topics; a link cut and a SIGINT end the run with the robot stopped and the log f
 The endpoint's own view is the oracle for what the robot did: its sim robot's true distance
 (the run only knows odometry), the last body command that came over the link, its e-stop
 flag and heartbeat-watchdog stops. The driver's watchdogs are widened as in
-test_eleven_sil.py (this host stalls processes for 70-210 ms); the endpoint's heartbeat
+test_eleven_sil.py (this host stalls processes for 70-380 ms); the endpoint's heartbeat
 watchdog keeps its 50 ms.
 """
 
@@ -53,9 +53,11 @@ def endpoint(tmp_path):
     ep = SilEndpoint(robot, pty_link=str(tmp_path / "vesc"))
     c, t = ep.control_address, ep.tactile_address
     wiring = tmp_path / "wiring.toml"
-    wiring.write_text(f'[tactile]\naddress = "{t[0]}:{t[1]}"\ntimeout_periods = 30.0\n'
-                      f'[esp32]\naddress = "{c[0]}:{c[1]}"\nstatus_timeout_s = 0.5\n'
-                      f'[vesc]\nport = "{ep.vesc_port}"\ntelemetry_timeout_s = 0.5\n')
+    # ~1 s driver watchdogs: a 376 ms stall of the test process tripped 30 periods (361 ms)
+    # in CI once; what these tests check is the run's summary, topics and stop paths
+    wiring.write_text(f'[tactile]\naddress = "{t[0]}:{t[1]}"\ntimeout_periods = 83.0\n'
+                      f'[esp32]\naddress = "{c[0]}:{c[1]}"\nstatus_timeout_s = 1.0\n'
+                      f'[vesc]\nport = "{ep.vesc_port}"\ntelemetry_timeout_s = 1.0\n')
     yield ep, wiring
     ep.close()
 
