@@ -2,14 +2,19 @@
 
 **Cell cost.** For a cell ``x`` that is not lethal::
 
-    c(x) = 1 + λ · clip(M(x) / m_ref, 0, 1) + u(x)
+    c(x) = 1 + λ · clip(M(x) / m_ref, 0, 1) + u(x) + b(x)
 
 with ``M`` the decaying tactile memory (paper §4.3), ``λ`` the memory weight, ``m_ref`` the
 memory value that saturates the penalty (under constant contact ``M → α/ρ``, which for slow
 decay is huge, so ``M`` is clipped rather than used raw; the default ``m_ref = 1`` is one fresh
-contact at α = 1) and ``u`` the extra cost of an UNKNOWN cell under the ``"cost"`` policy.
-``c ≥ 1`` always, so a path's cost is at least its length, and with no memory and no unknown
-penalty a path's cost *is* its length in metres.
+contact at α = 1), ``u`` the extra cost of an UNKNOWN cell under the ``"cost"`` policy and
+``b`` the clearance band: with ``d`` the distance from the cell's centre to the nearest
+lethality source's centre, ``r`` the inflation radius and ``w = clearance_m``,
+``b = clearance_cost · (r + w − d) / w`` for ``r < d < r + w`` and 0 beyond (0 when ``w`` or
+``clearance_cost`` is 0) — a path through a gap keeps to its middle instead of grazing the
+inflated edge, which a body wider than the inflation (or a guard with a margin) cannot
+pass. ``c ≥ 1`` always, so a path's cost is at least its length, and with no memory, no
+unknown penalty and no band a path's cost *is* its length in metres.
 
 **Lethal cells.** The sources are OCCUPIED cells (or, when a probability grid is given and
 ``lethal_probability`` is set, cells with ``p > lethal_probability``), plus UNKNOWN cells under
@@ -74,7 +79,9 @@ class CostParams:
     ``inflation_m`` ≥ 0, the footprint radius; ``unknown_policy`` one of
     ``"optimistic"`` (unknown = free), ``"pessimistic"`` (unknown = lethal) or ``"cost"``
     (unknown costs ``1 + unknown_cost`` per metre, plus memory); ``lethal_probability`` in
-    (0, 1) or None (then OCCUPIED is lethal). Raises InputError on an invalid value.
+    (0, 1) or None (then OCCUPIED is lethal); ``clearance_m`` ≥ 0 and ``clearance_cost`` ≥
+    0, the clearance band beyond the inflation (module doc). Raises InputError on an invalid
+    value.
     """
 
     memory_weight: float = 0.0
@@ -83,6 +90,8 @@ class CostParams:
     unknown_policy: str = "optimistic"
     unknown_cost: float = 0.0
     lethal_probability: float | None = None
+    clearance_m: float = 0.0
+    clearance_cost: float = 0.0
 
     def __post_init__(self) -> None:
         def bad(name: str, value: object, need: str) -> InputError:
@@ -99,9 +108,18 @@ class CostParams:
                       f"must be one of {', '.join(UNKNOWN_POLICIES)}")
         if not (math.isfinite(self.unknown_cost) and self.unknown_cost >= 0):
             raise bad("unknown_cost", self.unknown_cost, "must be finite and >= 0")
+        for name in ("clearance_m", "clearance_cost"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise bad(name, v, "must be finite and >= 0")
         lp = self.lethal_probability
         if lp is not None and not (0.0 < lp < 1.0):
             raise bad("lethal_probability", lp, "must be in (0, 1) or None")
+
+    @property
+    def banded(self) -> bool:
+        """Whether the clearance band adds any cost."""
+        return self.clearance_m > 0 and self.clearance_cost > 0
 
     @staticmethod
     def parse_unknown(text: str) -> tuple[str, float]:
@@ -127,6 +145,13 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def with_values_at(base: np.ndarray, flat: np.ndarray, vals: np.ndarray) -> np.ndarray:
+    """``base`` itself when it already holds ``vals`` at ``flat``, else :func:`with_cells`."""
+    if np.array_equal(base.reshape(-1)[flat], vals):
+        return base
+    return with_cells(base, flat, vals)
+
+
 def with_cells(base: np.ndarray, flat: np.ndarray, vals: np.ndarray) -> np.ndarray:
     """A read-only copy of ``base`` with the flat cells ``flat`` set to ``vals``."""
     out = base.copy()
@@ -143,8 +168,9 @@ class CostField:
     Raises InputError on shapes or values that do not fit the geometry.
     """
 
-    __slots__ = ("_n_costly", "_unit_m", "cost", "geometry", "half_axial_q", "half_diag_q",
-                 "lethal", "memory", "params", "probability", "source", "state", "version")
+    __slots__ = ("_n_costly", "_unit_m", "band", "cost", "geometry", "half_axial_q",
+                 "half_diag_q", "lethal", "memory", "params", "probability", "source", "state",
+                 "version")
 
     def __init__(self, geometry: GridGeometry, state: np.ndarray,
                  memory: np.ndarray | None = None, params: CostParams | None = None, *,
@@ -183,9 +209,11 @@ class CostField:
             src = src | unknown
         self.source = _readonly(src)
         self.lethal = _readonly(self._inflate(src))
+        self.band = _readonly(self._band(src))
         c = 1.0 + p.memory_weight * np.clip(mem / p.memory_ref, 0.0, 1.0)
         if p.unknown_policy == "cost":
             c = c + np.where(unknown, p.unknown_cost, 0.0)
+        c = c + self.band
         ha = np.rint(c * Q_HALF).astype(np.int64)
         hd = np.rint(c * (_SQRT2 * Q_HALF)).astype(np.int64)
         ha[self.lethal] = 0
@@ -211,6 +239,33 @@ class CostField:
             return src.copy()
         dist = distance_transform_edt(~src) * self.geometry.resolution_m
         return dist <= r + 1e-9 * self.geometry.resolution_m
+
+    def _band_of(self, d_m: np.ndarray) -> np.ndarray:
+        """The clearance band's extra cost at distances ``d_m`` (m) from the nearest source
+        (module doc; 0 inside the inflation radius, where the cell is lethal)."""
+        p = self.params
+        r, w = p.inflation_m, p.clearance_m
+        b = p.clearance_cost * (r + w - d_m) / w
+        inside = (d_m > r + 1e-9 * self.geometry.resolution_m) & (d_m < r + w)
+        return np.where(inside, b, 0.0)
+
+    def _band(self, src: np.ndarray) -> np.ndarray:
+        if not self.params.banded or not src.any():
+            return np.zeros(src.shape)
+        if src.all():
+            return np.zeros(src.shape)
+        res = self.geometry.resolution_m
+        return self._band_of(distance_transform_edt(~src) * res)
+
+    def _offsets(self, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Offsets ``(dy, dx)`` of the cells whose centres lie within ``radius_m`` of a
+        cell's centre and their distances (m), as the distance transform computes them."""
+        res = self.geometry.resolution_m
+        k = math.floor(radius_m / res) + 1
+        dy, dx = np.mgrid[-k:k + 1, -k:k + 1]
+        d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * res
+        inside = d <= radius_m + 1e-9 * res
+        return dy[inside].ravel(), dx[inside].ravel(), d[inside].ravel()
 
     def rebuilt(self, state: np.ndarray, memory: np.ndarray | None = None, *,
                 probability: np.ndarray | None = None) -> CostField:
@@ -313,8 +368,27 @@ class CostField:
         if p.unknown_policy == "pessimistic":
             src_c = src_c | (flat_st[cells] == UNKNOWN)
         src_changed = cells[src_c != self.source.reshape(-1)[cells]]
-        source, lethal = self.source, self.lethal
+        source, lethal, band = self.source, self.lethal, self.band
         todo = cells
+        if src_changed.size and p.banded:  # distances to the nearest source change near them
+            src_full = with_values(self.source, src_c)
+            by, bx, bd = self._offsets(p.inflation_m + p.clearance_m)
+            bregion = self._around(src_changed, by, bx)
+            if bregion.size * by.size > 4 * n:  # the local pass would not pay
+                full = CostField(g, st, mem, p, probability=prob, version=ver)
+                return full, full.changed_cells(self)
+            nx, ny = g.nx, g.ny
+            yy = (bregion // nx)[:, None] + by[None, :]
+            xx = (bregion % nx)[:, None] + bx[None, :]
+            ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
+            hit = src_full[np.where(ok, yy, 0), np.where(ok, xx, 0)] & ok
+            dmin = np.where(hit, bd[None, :], np.inf).min(axis=1)
+            if not src_full.any() or src_full.all():
+                bvals = np.zeros(bregion.size)
+            else:
+                bvals = self._band_of(dmin)
+            band = with_values_at(self.band, bregion, bvals)
+            todo = np.union1d(todo, bregion)
         if src_changed.size:
             source = with_values(self.source, src_c)
             dy, dx = self._disk()
@@ -330,10 +404,11 @@ class CostField:
             lethal = self.lethal.copy()
             lethal.reshape(-1)[region] = hit.any(axis=1)
             lethal = _readonly(lethal)
-            todo = np.union1d(cells, region)
+            todo = np.union1d(todo, region)
         c = 1.0 + p.memory_weight * np.clip(mem.reshape(-1)[todo] / p.memory_ref, 0.0, 1.0)
         if p.unknown_policy == "cost":
             c = c + np.where(flat_st[todo] == UNKNOWN, p.unknown_cost, 0.0)
+        c = c + band.reshape(-1)[todo]
         ha = np.rint(c * Q_HALF).astype(np.int64)
         hd = np.rint(c * (_SQRT2 * Q_HALF)).astype(np.int64)
         leth = lethal.reshape(-1)[todo]
@@ -346,7 +421,7 @@ class CostField:
         out = object.__new__(CostField)
         out.geometry, out.params, out.version = g, p, ver
         out.state, out.memory, out.probability = st, mem, prob
-        out.source, out.lethal = source, lethal
+        out.source, out.lethal, out.band = source, lethal, band
         out._unit_m = self._unit_m
         if changed.size:
             sel = todo[diff]

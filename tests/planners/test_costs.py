@@ -9,6 +9,7 @@ import pytest
 
 from tacplan.errors import InputError
 from tacplan.maps.grid import GridGeometry
+from tacplan.planners.astar import AStarPlanner
 from tacplan.planners.costs import Q_HALF, CostField, CostParams, Lattice, check_budget
 
 GEOM = GridGeometry(0.1, -1.0, 2.0, 21, 11)
@@ -141,21 +142,74 @@ def test_check_budget(bad):
         check_budget(None, required=True)
 
 
+@pytest.mark.parametrize("inflation_cells", [0, 1.5])
+def test_clearance_band_against_brute_force(inflation_cells):
+    """The band's extra cost at every cell from its definition: the distance to the
+    nearest source by brute force over all source cells."""
+    rng = np.random.default_rng(3)
+    st = rng.choice(np.array([0, 0, 0, 0, 0, 0, 1], np.int8), GEOM.shape)
+    params = CostParams(inflation_m=inflation_cells * 0.1, clearance_m=0.25,
+                        clearance_cost=2.0)
+    f = CostField(GEOM, st, params=params)
+    sy, sx = np.nonzero(st == 1)
+    yy, xx = np.mgrid[0:GEOM.ny, 0:GEOM.nx]
+    d = np.min(np.hypot(xx[..., None] - sx, yy[..., None] - sy), axis=-1) * 0.1
+    r = inflation_cells * 0.1
+    want = np.where((d > r + 1e-9) & (d < r + 0.25), 2.0 * (r + 0.25 - d) / 0.25, 0.0)
+    free = ~f.lethal
+    assert np.allclose(f.cost[free], 1.0 + want[free], atol=1e-12)
+    assert np.array_equal(f.lethal, d <= r + 1e-9)
+    assert not f.uniform
+    # a path along a wall pays the band, one clear of it does not
+    assert CostParams(clearance_m=0.2).banded is False
+    assert CostField(GEOM, st, params=CostParams(inflation_m=r)).uniform
+
+
+def test_clearance_band_centres_a_path_in_a_gap():
+    """A corridor with a block on its south wall, start and goal low beside it: without
+    the band the shortest path grazes the inflated block; with it the path keeps off."""
+    geom = GridGeometry(0.05, 0.0, 0.0, 40, 15)
+    st = np.zeros(geom.shape, np.int8)
+    st[0, :] = st[14, :] = 1
+    st[1:4, 18:22] = 1  # the block: rows 1-3, lethal to row 5 with the inflation
+    goals = ((0.125, 0.175), (1.875, 0.175))
+    near = []
+    for band in (0.0, 0.15):
+        f = CostField(geom, st, params=CostParams(inflation_m=0.1, clearance_m=band,
+                                                  clearance_cost=3.0 if band else 0.0))
+        res = AStarPlanner(f).plan(*goals)
+        pts = res.path.points
+        over = pts[(pts[:, 0] > 0.9) & (pts[:, 0] < 1.1)]
+        near.append(float(over[:, 1].min()))
+    assert near[0] == pytest.approx(0.325)  # grazing the inflated block (top 0.2 + 0.1)
+    assert near[1] > near[0] + 0.04
+
+
+def test_invalid_clearance_names_the_field():
+    with pytest.raises(InputError, match="clearance_cost"):
+        CostParams(clearance_cost=-1.0)
+    with pytest.raises(InputError, match="clearance_m"):
+        CostParams(clearance_m=math.inf)
+
+
 def _same_field(a: CostField, b: CostField) -> None:
-    for name in ("state", "memory", "source", "lethal", "half_axial_q", "half_diag_q", "cost"):
+    for name in ("state", "memory", "source", "lethal", "band", "half_axial_q", "half_diag_q",
+                 "cost"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert a.uniform == b.uniform and a.version == b.version
 
 
 @pytest.mark.parametrize("policy", ["optimistic", "pessimistic", "cost"])
 @pytest.mark.parametrize("inflation_cells", [0, 1, 2.5])
-def test_incremental_update_equals_a_full_rebuild(policy, inflation_cells):
+@pytest.mark.parametrize("band_cells", [0, 2.5])
+def test_incremental_update_equals_a_full_rebuild(policy, inflation_cells, band_cells):
     """Random change sequences: ``updated`` is bit-identical to a rebuild, and the cells it
     reports are exactly those whose half-edge costs changed."""
-    rng = np.random.default_rng(int(inflation_cells * 10) + len(policy))
+    rng = np.random.default_rng(int(inflation_cells * 10) + len(policy) + int(band_cells))
     geom = GridGeometry(0.1, -0.5, 0.3, 23, 17)
     params = CostParams(memory_weight=1.5, inflation_m=inflation_cells * 0.1,
-                        unknown_policy=policy, unknown_cost=0.8)
+                        unknown_policy=policy, unknown_cost=0.8,
+                        clearance_m=band_cells * 0.1, clearance_cost=1.7)
     st = rng.choice(np.array([-1, 0, 0, 0, 1], np.int8), geom.shape)
     mem = rng.random(geom.shape) * (rng.random(geom.shape) < 0.3)
     f = CostField(geom, st, mem, params)
