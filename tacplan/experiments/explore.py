@@ -90,16 +90,22 @@ class FrontierGoals:
     (a target within ``keep_m`` of it) unless the best scores ``switch_ratio`` times more
     (no flip-flopping). Goals whose plans failed, or that timed out, are excluded within
     ``keep_m`` for ``ban_s``. When no frontier keeps ``params.clearance_m``, the others are
-    taken (a tight spot). Frontiers are searched at most every ``min_interval_s``.
-    ``history`` keeps ``(t_s, x_m, y_m, score)`` of every choice.
+    taken (a tight spot). With ``lift_bans``, when every frontier left is banned the bans
+    are lifted (``bans_lifted`` counts it): a goal that failed once is a better target than
+    none, with which the robot drives on a stale path or stands. Frontiers are searched at
+    most every ``min_interval_s``. ``history`` keeps ``(t_s, x_m, y_m, score)`` of every
+    choice.
     """
 
     def __init__(self, world: WorldModel, params: FrontierParams | None = None, *,
                  reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 30.0,
-                 min_interval_s: float = 0.5, commit: bool = False) -> None:
+                 min_interval_s: float = 0.5, commit: bool = False,
+                 lift_bans: bool = False) -> None:
         self.world = world
         self.commit = commit
+        self.lift_bans = lift_bans
+        self.bans_lifted = 0
         self.params = params if params is not None else FrontierParams()
         self.reach_m = reach_m
         self.period_s = period_s
@@ -173,11 +179,15 @@ class FrontierGoals:
         state = self.world.occupancy.state()
         found: list[Frontier] = []
         for params in (self.params, replace(self.params, clearance_m=0.0)):
-            found = [f for f in find_frontiers(state, field, (x_m, y_m), params,
-                                               heading_rad=self.heading_rad,
-                                               origin_xy=self.origin_xy)
+            every = find_frontiers(state, field, (x_m, y_m), params,
+                                   heading_rad=self.heading_rad, origin_xy=self.origin_xy)
+            found = [f for f in every
                      if all(math.hypot(f.x_m - bx, f.y_m - by) > self.keep_m
                             for bx, by, _ in self._bans)]
+            if not found and every and self.lift_bans:
+                self._bans = []  # all banned: take them back rather than have no goal
+                self.bans_lifted += 1
+                found = every
             if found or params.clearance_m == 0.0:
                 break  # none with clearance: a tight spot; try the others before giving up
         self.last_frontiers = found
@@ -233,6 +243,11 @@ class ExploreSpecIn:
     guard_recovery: bool = True  # the recovery's commands go through the pivot/body guards
     recovery_give_up_s: float | None = 1.5  # a recovery making no progress this long ends
     inflation_m: float | None = None  # None: [layered] inflation_m
+    guard_turn: float | None = None  # body guard turn_radps: turns offered when refused
+    probe_wait: bool = False  # body guard: the way round is sensed and waited for
+    lift_bans: bool = False  # FrontierGoals: all frontiers banned -> the bans are lifted
+    path_clearance_m: float = 0.0  # cost field: the clearance band beyond the inflation (m)
+    path_clearance_cost: float = 0.0  # ... and its extra cost per metre at the lethal edge
     record: RecordOptions = field(default_factory=RecordOptions)
     live: LiveOptions | None = None  # serve the run over Foxglove WebSocket, paced
 
@@ -252,6 +267,10 @@ class ExploreSpecIn:
         if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
                                                  self.inflation_m >= 0):
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
+        for name in ("path_clearance_m", "path_clearance_cost"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name} {v}: must be >= 0")
         if not self.switch_ratio >= 1.0:  # inf: keep a goal until reached or gone
             raise InputError(f"switch_ratio {self.switch_ratio}: must be >= 1")
         if self.body_guard and self.touch_guard:
@@ -385,13 +404,16 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     assert alg.planner is not None
     lc = config.layered
     goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
-                          switch_ratio=spec.switch_ratio, commit=spec.commit)
+                          switch_ratio=spec.switch_ratio, commit=spec.commit,
+                          lift_bans=spec.lift_bans)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if spec.inflation_m is None
                       else spec.inflation_m,
                       unknown_policy="cost",
-                      unknown_cost=UNKNOWN_COST)
+                      unknown_cost=UNKNOWN_COST,
+                      clearance_m=spec.path_clearance_m,
+                      clearance_cost=spec.path_clearance_cost)
     layer = GlobalLayer(config, world, alg.planner, None, worker, goals=goals, params=cost)
     gate_obj = make_gate(alg.gate, config) if alg.gate != "none" else None
     rc, tc = config.robot, config.tentacle
@@ -404,7 +426,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     guard = None
     if spec.body_guard:
         guard = body_guard(GuardParams(blind_cells=spec.blind_cells, grow_m=spec.grow_m,
-                                       reverse_blind_cells=spec.reverse_blind))
+                                       reverse_blind_cells=spec.reverse_blind,
+                                       turn_radps=spec.guard_turn,
+                                       probe_wait=spec.probe_wait))
     elif spec.touch_guard:  # touched cells only: any number of unconfirmed ones, no sensing
         guard = body_guard(GuardParams(margin_m=0.02, unknown_cells=1 << 30,
                                        reverse_blind_cells=spec.reverse_blind))

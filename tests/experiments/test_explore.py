@@ -104,6 +104,33 @@ def test_frontier_goals_choose_keep_and_ban():
     assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > goals.keep_m
 
 
+@pytest.mark.parametrize("lift", [False, True])
+def test_frontier_goals_lift_the_bans_when_every_frontier_is_banned(lift):
+    course = load_course("maze-deadend")
+    world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
+    s = course.start
+    g = world.geometry
+    jy, jx = np.mgrid[:g.ny, :g.nx]
+    cx, cy = g.cell_centre(jx.ravel(), jy.ravel())
+    world.mark_free(np.flatnonzero((cx > 0.2) & (cx < 0.9) & (cy > 0.2) & (cy < 0.7)), -3.0)
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    goals = FrontierGoals(world, lift_bans=lift)
+    banned = []
+    t = 0.0
+    while (goal := goals.goal(s.x_m, s.y_m, 0.0, t, field)) is not None and len(banned) < 50:
+        banned.append(goal)
+        goals.failed(PlanStatus.NO_PATH, goal)
+        t += 1.0
+        if lift and goals.bans_lifted:
+            break
+    assert len(banned) >= 2
+    if lift:  # every frontier was banned once: the bans went, and a goal is chosen again
+        assert goals.bans_lifted == 1 and goal is not None
+    else:
+        assert goal is None and goals.bans_lifted == 0
+
+
 def _trial(name: str, seed: int, limit_s: float):
     res = run_explore(ExploreSpecIn(course=name, seed=seed, time_limit_s=limit_s), CFG)
     m = res.metrics
