@@ -72,10 +72,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wall-close", type=float, default=None,
                     help="frontier wall_close_m (0: plain gain; default FrontierParams')")
     ap.add_argument("--clearance", type=float, default=None, help="frontier clearance_m")
+    ap.add_argument("--path-clearance", type=float, default=None, metavar="M",
+                    help="cost field clearance band (ExploreSpecIn.path_clearance_m)")
+    ap.add_argument("--path-clearance-cost", type=float, default=None, metavar="C",
+                    help="its extra cost at the lethal edge (path_clearance_cost)")
     ap.add_argument("--switch", type=float, default=None,
                     help="goal switch_ratio (inf: keep a goal until reached or gone)")
     ap.add_argument("--pivot", action=on_off, default=None, help="ExploreSpecIn.pivot_guard")
     ap.add_argument("--commit", action=on_off, default=None, help="ExploreSpecIn.commit")
+    ap.add_argument("--guard-turn", type=_or_off(float), default=None, metavar="W|off",
+                    help="body guard turn_radps (ExploreSpecIn.guard_turn)")
+    ap.add_argument("--probe-wait", action=on_off, default=None,
+                    help="ExploreSpecIn.probe_wait")
+    ap.add_argument("--lift-bans", action=on_off, default=None,
+                    help="ExploreSpecIn.lift_bans")
     ap.add_argument("--touch-guard", action=on_off, default=None,
                     help="ExploreSpecIn.touch_guard (with --no-guard)")
     ap.add_argument("--blind", type=int, default=None,
@@ -111,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
                     fp = replace(fp, **{key: val})
             opts = {k: v for k, v in (("body_guard", args.guard), ("pivot_guard", args.pivot),
                                       ("commit", args.commit), ("sense_lean", args.lean),
+                                      ("lift_bans", args.lift_bans),
+                                      ("guard_turn", args.guard_turn),
+                                      ("probe_wait", args.probe_wait),
                                       ("touch_guard", args.touch_guard),
                                       ("recovery", args.recovery),
                                       ("blind_cells", args.blind),
@@ -119,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
                                       ("guard_recovery", args.guard_recovery),
                                       ("recovery_give_up_s", args.give_up),
                                       ("inflation_m", args.inflation),
+                                      ("path_clearance_m", args.path_clearance),
+                                      ("path_clearance_cost", args.path_clearance_cost),
                                       ("switch_ratio", args.switch)) if v is not None}
             opts = {k: None if v is OFF else v for k, v in opts.items()}
             if args.mid_arm is not None:

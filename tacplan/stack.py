@@ -701,7 +701,7 @@ class Stack:
         chosen heading (±35°) and widens from 60° by half the heading change (to 90°).
         Wide sweeps slow to 0.7 Hz (the joint's rate limit)."""
         lim = math.radians(100.0)
-        w = guard.wanted
+        w = guard.sensed
         tc = self.config.tentacle
         bear = np.empty(0)
         if w.unknown > self.guard.params.unknown_cells:

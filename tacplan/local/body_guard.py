@@ -30,7 +30,15 @@ back-off's premise, that the ground behind is the trail, fails after a turn in p
 **Choice.** When the wanted command is safe it goes out unchanged. Otherwise the guard takes
 the safe candidate nearest it — ``ω`` in {ω, ω/2, ω/4, 0} × ``v`` in {v, v_creep, v_creep/2,
 0} (an arc clears a wall a turn in place would hit), nearness ``|Δω|·w_omega + |Δv|`` —
-and, when no candidate moves the body at all, backs off straight at ``backoff_v_mps`` for
+with ``turn_radps`` set (None by default) also ``ω`` in {±turn, ±turn/2}, and a turn toward
+the side of the wanted motion's OCCUPIED swept cells costs ``w_omega · turn`` more: a wanted
+straight line that grazes a touched corner is otherwise refused with nothing but straight
+creeps to offer. With ``probe_wait`` (off by default), when the wanted motion meets an
+OCCUPIED cell, the nearest candidate blocked only by unconfirmed ground the arm can reach
+(the *probe*) is what the tentacle is aimed at (``GuardResult.sense``), and once the same
+probe has been wanted for ``sense_wait_s`` it is taken as the wanted motion would be: the
+wait for unconfirmed ground applied to the way round, not only to the way that is blocked.
+When no candidate moves the body at all, the guard backs off straight at ``backoff_v_mps`` for
 ``backoff_s`` (the ground behind is the trail the body came along; checked the same way),
 else stops. :class:`GuardResult` tells the stack where the unconfirmed cells were, so the
 tentacle can be pointed at them (active sensing).
@@ -68,8 +76,13 @@ class GuardParams:
     blind_cells: int | None = None
     grow_m: float = 0.0
     reverse_blind_cells: int | None = None
+    turn_radps: float | None = None
+    probe_wait: bool = False
 
     def __post_init__(self) -> None:
+        if self.turn_radps is not None and not (math.isfinite(self.turn_radps) and
+                                                self.turn_radps > 0):
+            raise InputError(f"body guard turn_radps = {self.turn_radps!r}: out of range")
         if not (math.isfinite(self.grow_m) and self.grow_m >= 0):
             raise InputError(f"body guard grow_m = {self.grow_m!r}: out of range")
         for name in ("blind_cells", "reverse_blind_cells"):
@@ -90,13 +103,15 @@ class GuardParams:
 
 @dataclass(frozen=True, slots=True)
 class SweptCheck:
-    """Swept cells of one predicted motion: how many are OCCUPIED / UNKNOWN, and the world
-    positions ``(K, 2)`` of the unknown ones' centres."""
+    """Swept cells of one predicted motion: how many are OCCUPIED / UNKNOWN, the world
+    positions ``(K, 2)`` of the unknown ones' centres, how many unknown ones the arm cannot
+    reach, and the mean lateral offset (m, + left of the body axis) of the OCCUPIED ones."""
 
     occupied: int
     unknown: int
     unknown_xy: np.ndarray
     blind: int = 0
+    occupied_side_m: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +124,12 @@ class GuardResult:
     changed: bool
     backoff: bool
     wanted: SweptCheck
+    sense: SweptCheck | None = None  # where the tentacle should look (None: ``wanted``)
+
+    @property
+    def sensed(self) -> SweptCheck:
+        """The check whose unconfirmed cells the tentacle should confirm."""
+        return self.wanted if self.sense is None else self.sense
 
 
 def rollout(pose: Pose2, v0_mps: float, w0_radps: float, v_mps: float, omega_radps: float,
@@ -159,6 +180,8 @@ class BodyGuard:
         self._backoff_until = -math.inf
         self._unknown_since: float | None = None
         self._tolerate_unknown = False
+        self._probe_key: tuple[float, float] | None = None
+        self._probe_since = -math.inf
         self.checks = 0
 
     def check(self, pose: Pose2, v_mps: float, omega_radps: float, v0_mps: float = 0.0,
@@ -203,6 +226,10 @@ class BodyGuard:
             near = ndimage.binary_dilation(touched, structure=dx ** 2 + dy ** 2 <= r * r)
             touched = touched | (near & (lo >= occ.l_free))
         occupied = swept & touched
+        side = 0.0
+        n_occ = int(np.count_nonzero(occupied))
+        if n_occ:
+            side = float(np.mean(-dx[occupied] * s0 + dy[occupied] * c0))
         unknown = swept & (lo >= occ.l_free) & ~occupied
         blind = 0
         if unknown.any():  # only what the arm can reach from here can be confirmed
@@ -213,8 +240,8 @@ class BodyGuard:
             reach = (np.hypot(ex, ey) <= self.reach_m) & (np.abs(b) <= self.joint_limit_rad)
             blind = int(np.count_nonzero(unknown & ~reach))
             unknown &= reach
-        return SweptCheck(int(np.count_nonzero(occupied)), int(np.count_nonzero(unknown)),
-                          np.column_stack([gx[unknown], gy[unknown]]), blind)
+        return SweptCheck(n_occ, int(np.count_nonzero(unknown)),
+                          np.column_stack([gx[unknown], gy[unknown]]), blind, side)
 
     def safe(self, c: SweptCheck, v_mps: float = 0.0) -> bool:
         """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
@@ -233,6 +260,27 @@ class BodyGuard:
         body nothing can be sensed; only ground it has stood on or swept is known."""
         r = self.params.reverse_blind_cells
         return r is None or c.blind <= r
+
+    def candidates(self, v_mps: float, omega_radps: float,
+                   side_m: float = 0.0) -> list[tuple[float, float]]:
+        """The commands tried in place of a refused ``(v, ω)``, nearest first (module
+        docstring); ``side_m`` is the lateral side (+ left) of what blocks it."""
+        p = self.params
+        vs = sorted({v_mps, min(v_mps, p.v_creep_mps), min(v_mps, 0.5 * p.v_creep_mps),
+                     p.v_creep_mps, 0.0}, reverse=True)
+        ws = [omega_radps, 0.5 * omega_radps, 0.25 * omega_radps, 0.0] if omega_radps else [0.0]
+        if p.turn_radps is not None:
+            tr = p.turn_radps
+            ws = list(dict.fromkeys([*ws, tr, -tr, 0.5 * tr, -0.5 * tr]))
+
+        def cost(v: float, w: float) -> float:
+            toward = p.turn_radps is not None and side_m * w > 0  # into what blocks it
+            return abs(w - omega_radps) * p.w_omega + abs(v - v_mps) + \
+                (p.w_omega * p.turn_radps if toward else 0.0)
+
+        return [(v, w) for _, v, w in sorted(
+            (cost(v, w), v, w) for v in vs for w in ws
+            if (v, w) != (v_mps, omega_radps) and (v, w) != (0.0, 0.0))]
 
     def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
                v_mps: float, omega_radps: float) -> GuardResult:
@@ -255,18 +303,29 @@ class BodyGuard:
                 return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
             self._backoff_until = -math.inf
         if self.safe(wanted, v_mps):
+            self._probe_key = None
             return GuardResult(v_mps, omega_radps, False, False, wanted)
-        vs = sorted({v_mps, min(v_mps, p.v_creep_mps), min(v_mps, 0.5 * p.v_creep_mps),
-                     p.v_creep_mps, 0.0}, reverse=True)
-        ws = [omega_radps, 0.5 * omega_radps, 0.25 * omega_radps, 0.0] if omega_radps else [0.0]
-        cands = sorted((abs(w - omega_radps) * p.w_omega + abs(v - v_mps), v, w)
-                        for v in vs for w in ws if (v, w) != (v_mps, omega_radps)
-                        and (v, w) != (0.0, 0.0))
-        for _, v, w in cands:
-            if self.safe(self.check(pose, v, w, *cur), v):
-                return GuardResult(v, w, True, False, wanted)
+        probe: tuple[float, float, SweptCheck] | None = None
+        side = wanted.occupied_side_m if wanted.occupied else 0.0
+        for v, w in self.candidates(v_mps, omega_radps, side):
+            c = self.check(pose, v, w, *cur)
+            if self.safe(c, v):
+                self._probe_key = None if probe is None else self._probe_key
+                return GuardResult(v, w, True, False, wanted,
+                                   None if probe is None else probe[2])
+            if p.probe_wait and probe is None and wanted.occupied and c.occupied == 0 and \
+                    (p.blind_cells is None or c.blind <= p.blind_cells) and \
+                    (v >= 0.0 or self.reverse_ok(c)):
+                probe = (v, w, c)
+                if self._probe_key != (v, w):
+                    self._probe_key, self._probe_since = (v, w), t_s
+                elif t_s - self._probe_since >= p.sense_wait_s:  # sensed: what is left
+                    return GuardResult(v, w, True, False, wanted, c)  # cannot be confirmed
+        if probe is None:
+            self._probe_key = None
+        sense = None if probe is None else probe[2]
         back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
         if self.safe(back, -p.backoff_v_mps):
             self._backoff_until = t_s + p.backoff_s
-            return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted)
-        return GuardResult(0.0, 0.0, True, False, wanted)
+            return GuardResult(-p.backoff_v_mps, 0.0, True, True, wanted, sense)
+        return GuardResult(0.0, 0.0, True, False, wanted, sense)

@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tacplan.config import load_config
+from tacplan.errors import InputError
 from tacplan.local.body_guard import BodyGuard, GuardParams, rollout
 from tacplan.maps.grid import GridGeometry
 from tacplan.maps.world import WorldModel
@@ -183,3 +185,82 @@ def test_reversing_goes_only_over_ground_the_body_has_stood_on():
     assert res.changed and res.v_mps >= 0.0
     # without the rule (the default) the blind back-off passes
     assert _guard().reverse_ok(back)
+
+
+def _corner_ahead_right(guard: BodyGuard) -> Pose2:
+    """A touched block whose corner the body's right front would graze driving straight
+    on (free ground everywhere else): the body at the origin facing +x."""
+    _free_all(guard)
+    x, y = np.meshgrid(np.linspace(0.27, 0.6, 14), np.linspace(-0.45, -0.12, 14))
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, x.ravel(), y.ravel())
+    return Pose2(0.0, 0.0, 0.0)
+
+
+def test_occupied_side_is_the_mean_lateral_offset_of_the_occupied_cells():
+    guard = _guard()
+    pose = _corner_ahead_right(guard)
+    c = guard.check(pose, 0.3, 0.0)
+    assert c.occupied > 0 and c.occupied_side_m < -0.1  # on the right
+    mirrored = guard.check(Pose2(0.0, -0.57, 0.0), 0.3, 0.0)  # below it: on the left
+    assert mirrored.occupied > 0 and mirrored.occupied_side_m > 0.0
+
+
+def test_a_refused_straight_line_is_offered_turns_away_from_what_blocks_it_first():
+    plain = _guard()
+    assert all(w == 0.0 for _, w in plain.candidates(0.3, 0.0, -0.1))
+    guard = _guard(GuardParams(turn_radps=0.6))
+    for side in (-0.1, 0.1):
+        cands = guard.candidates(0.3, 0.0, side)
+        turns = [w for _, w in cands if w != 0.0]
+        assert set(turns) == {0.6, -0.6, 0.3, -0.3}
+        assert math.copysign(1.0, turns[0]) == -math.copysign(1.0, side)
+        for v, w in cands:  # at each speed and rate, the turn away comes first
+            if w * side < 0:
+                assert cands.index((v, w)) < cands.index((v, -w))
+    with pytest.raises(InputError, match="turn_radps"):
+        GuardParams(turn_radps=0.0)
+
+
+def test_a_corner_in_front_the_plain_guard_backs_off_the_turning_one_turns_clear():
+    plain = _guard()
+    pose = _corner_ahead_right(plain)
+    res = plain.filter(0.0, pose, 0.0, 0.0, 0.3, 0.0)
+    assert res.changed and res.omega_radps == 0.0
+    turning = _guard(GuardParams(turn_radps=0.6))
+    _corner_ahead_right(turning)
+    res = turning.filter(0.0, pose, 0.0, 0.0, 0.3, 0.0)
+    assert res.changed and res.omega_radps != 0.0 and not res.backoff
+    assert _oracle_occupied(turning, pose, res.v_mps, res.omega_radps) == 0
+
+
+def test_the_probe_is_sensed_then_taken_after_the_wait():
+    """The wanted straight line meets the touched corner; every way round is only
+    unconfirmed (the body knows its footprint and the corner): with ``probe_wait`` the
+    sensing is aimed at the nearest of them, and after ``sense_wait_s`` of wanting it the
+    guard takes it."""
+    guard = _guard(GuardParams(turn_radps=0.6, probe_wait=True, sense_wait_s=1.0))
+    pose = Pose2(0.0, 0.0, 0.0)
+    guard.world.mark_footprint(pose)
+    x, y = np.meshgrid(np.linspace(0.27, 0.6, 14), np.linspace(-0.45, -0.12, 14))
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, x.ravel(), y.ravel())
+    first = guard.filter(0.0, pose, 0.0, 0.0, 0.3, 0.0)
+    probe = first.sense
+    assert probe is not None and first.sensed is probe
+    assert probe.occupied == 0 and probe.unknown > guard.params.unknown_cells
+    sent = guard.check(pose, first.v_mps, first.omega_radps)  # meanwhile: a safe one
+    assert sent.occupied == 0 and sent.unknown <= guard.params.unknown_cells
+    later = guard.filter(1.2, pose, 0.0, 0.0, 0.3, 0.0)
+    assert later.changed and not later.backoff and later.sense is not None
+    assert (later.v_mps, later.omega_radps) != (first.v_mps, first.omega_radps)
+    took = guard.check(pose, later.v_mps, later.omega_radps)
+    assert took.occupied == 0 and took.unknown == probe.unknown  # the probe, unconfirmed
+    plain = _guard(GuardParams(turn_radps=0.6, sense_wait_s=1.0))  # without probe_wait
+    plain.world.mark_footprint(pose)
+    for _ in range(2):
+        plain.world.add_contact_points(0.0, x.ravel(), y.ravel())
+    for t in (0.0, 1.2, 2.4):
+        res = plain.filter(t, pose, 0.0, 0.0, 0.3, 0.0)
+        assert res.sense is None and (res.v_mps, res.omega_radps) == (first.v_mps,
+                                                                      first.omega_radps)
