@@ -243,9 +243,9 @@ class ExploreSpecIn:
     guard_recovery: bool = True  # the recovery's commands go through the pivot/body guards
     recovery_give_up_s: float | None = 1.5  # a recovery making no progress this long ends
     inflation_m: float | None = None  # None: [layered] inflation_m
-    guard_turn: float | None = None  # body guard turn_radps: turns offered when refused
-    probe_wait: bool = False  # body guard: the way round is sensed and waited for
-    lift_bans: bool = False  # FrontierGoals: all frontiers banned -> the bans are lifted
+    guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
+    probe_wait: bool = True  # body guard: the way round is sensed and waited for
+    lift_bans: bool = True  # FrontierGoals: all frontiers banned -> the bans are lifted
     path_clearance_m: float = 0.0  # cost field: the clearance band beyond the inflation (m)
     path_clearance_cost: float = 0.0  # ... and its extra cost per metre at the lethal edge
     record: RecordOptions = field(default_factory=RecordOptions)
@@ -379,10 +379,17 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       them, and it gives up after ``recovery_give_up_s`` (1.5 s) without progress;
     - ``reverse_blind`` (3): the guards reverse only over known ground (at most 3 swept
       unknown cells out of the arm's reach; :meth:`BodyGuard.reverse_ok`);
+    - ``guard_turn`` (0.6 rad/s): the body guard offers turns of ±0.6 and ±0.3 rad/s for a
+      refused motion, away from what blocks it first (before, a refused straight line got
+      straight creeps only); ``probe_wait`` (on): the nearest way round that waits only on
+      unconfirmed ground is sensed and taken after the guard's ``sense_wait_s``;
+    - ``lift_bans`` (on): when every frontier is banned the bans are lifted (no goal left
+      the robot on a stale path);
     - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
-      only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain).
+      only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain),
+      ``path_clearance_m`` / ``path_clearance_cost`` (the cost field's clearance band).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end

@@ -141,9 +141,9 @@ def _trial(name: str, seed: int, limit_s: float):
     return res
 
 
-@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 14, 60.0),
-                                               ("room-clutter", 14, 45.0),
-                                               ("dogleg-rubble", 3, 90.0)])
+@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 5, 60.0),
+                                               ("room-clutter", 11, 45.0),
+                                               ("dogleg-rubble", 4, 70.0)])
 def test_explore_reaches_the_egress(name, seed, limit_s):
     res = _trial(name, seed, limit_s)
     m = res.metrics
