@@ -84,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="body guard turn_radps (ExploreSpecIn.guard_turn)")
     ap.add_argument("--probe-wait", action=on_off, default=None,
                     help="ExploreSpecIn.probe_wait")
+    ap.add_argument("--maneuver", action=on_off, default=None,
+                    help="ExploreSpecIn.maneuver")
     ap.add_argument("--lift-bans", action=on_off, default=None,
                     help="ExploreSpecIn.lift_bans")
     ap.add_argument("--touch-guard", action=on_off, default=None,
@@ -122,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
             opts = {k: v for k, v in (("body_guard", args.guard), ("pivot_guard", args.pivot),
                                       ("commit", args.commit), ("sense_lean", args.lean),
                                       ("lift_bans", args.lift_bans),
+                                      ("maneuver", args.maneuver),
                                       ("guard_turn", args.guard_turn),
                                       ("probe_wait", args.probe_wait),
                                       ("touch_guard", args.touch_guard),

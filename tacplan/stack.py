@@ -34,6 +34,7 @@ from tacplan.config import Config
 from tacplan.errors import InputError
 from tacplan.local.body_guard import BodyGuard, GuardResult
 from tacplan.local.guidance import Guidance, PathGuide
+from tacplan.local.maneuver import ManeuverPlanner, ManeuverRun, Primitive
 from tacplan.local.mpc_gate import GateInputs, GateResult, SpeedGate, make_gate
 from tacplan.local.protocol import (
     POLICIES,
@@ -407,9 +408,15 @@ class Stack:
                  pivot: BodyGuard | None = None, sense_lean: bool = False,
                  mid_arm: tuple[float, float] | None = None,
                  recovery: TrailRecovery | None = None, guard_senses: bool = True,
-                 recovery_guarded: bool = False) -> None:
+                 recovery_guarded: bool = False,
+                 maneuver: ManeuverPlanner | None = None) -> None:
         self.config = config
         self.recovery = recovery
+        # a stall first asks the maneuver planner for a way on along the path (guarded
+        # recovery only); the trail recovery runs when it finds none
+        self.maneuver = maneuver
+        self._maneuver_run: ManeuverRun | None = None
+        self.maneuvers = {"planned": 0, "completed": 0, "no_plan": 0}
         # the recovery's command goes through the pivot and body guards (else it overrides)
         self.recovery_guarded = recovery_guarded
         self.guard_senses = guard_senses  # the guard aims the tentacle (Stack._sense)
@@ -534,7 +541,7 @@ class Stack:
             recovering = False
             if self.recovery is not None and self.recovery_guarded:
                 command, limit = self._recover(state.t_s, pose, command, limit)
-                recovering = self.recovery.active
+                recovering = self.recovery.active or self._maneuver_run is not None
             if self.pivot is not None:
                 command = (self._pivot_check(state, command) if recovering else
                            self._pivot_turn(state, command))
@@ -544,7 +551,8 @@ class Stack:
                                   self.lean_sweep(decision.rel_heading_rad))
             if self.guard is not None:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
-                                              command.v_mps, command.omega_radps)
+                                              command.v_mps, command.omega_radps,
+                                              substitute=self._maneuver_run is None)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
                                   self._sense(pose, decision, guard_res) if sensing
                                   else command.tentacle)
@@ -575,10 +583,27 @@ class Stack:
         """The trail recovery's command in place of ``command`` while it runs (the goal that
         led to the stall is dropped when it starts)."""
         assert self.recovery is not None
+        run = self._maneuver_run
+        if run is not None:
+            cmd = run.update(t_s, pose)
+            if cmd is not None:
+                return (Command(cmd[0], cmd[1], command.tentacle),
+                        SpeedLimit(0.0, "maneuver", "tight spot: planned body motion"))
+            self._maneuver_run = None
+            self.maneuvers["completed"] += run.completed
+            self.recovery.restart_watch()  # the stall clock starts again from here
         was = self.recovery.active
         back = self.recovery.update(t_s, pose)
         if back is None:
             return command, limit
+        if not was and self.maneuver is not None:
+            plan = self._plan_maneuver(pose)
+            if plan is not None:
+                self.recovery.cancel()
+                self.maneuvers["planned"] += 1
+                self._maneuver_run = ManeuverRun(plan, t_s, pose, self.maneuver.params)
+                return self._recover(t_s, pose, command, limit)
+            self.maneuvers["no_plan"] += 1
         gl = self.global_layer
         if not was and gl is not None:  # the goal that led here is dropped
             goal = gl.goals.current()
@@ -586,6 +611,22 @@ class Stack:
                 gl.goals.failed(PlanStatus.NO_PATH, goal)
         return (Command(back[0], back[1], command.tentacle),
                 SpeedLimit(0.0, "recovery", "stalled: back along the trail"))
+
+    def _plan_maneuver(self, pose) -> list[Primitive] | None:
+        """A maneuver from ``pose`` to the global path ``lookahead_m`` ahead of the body's
+        projection on it, facing along it (None without a path or a plan)."""
+        assert self.maneuver is not None
+        guide = self.path_guide
+        if guide is None:
+            return None
+        line = guide.path
+        s, _ = line.project(pose.x_m, pose.y_m)
+        s_goal = min(s + self.maneuver.params.lookahead_m, line.length_m)
+        if s_goal - s < 0.5 * self.maneuver.params.lookahead_m:
+            return None  # the path ends here: nothing to get through to
+        goal = line.point_at(s_goal)
+        return self.maneuver.plan(pose, (float(goal[0]), float(goal[1])),
+                                  line.heading_at(s_goal))
 
     def _mark_mid_arm(self, t_s: float, pose, samples: list[TactileSample]) -> None:
         """Mid-arm contacts as touched cells (explore, ``mid_arm = (bend_min_rad, frac)``):

@@ -52,6 +52,7 @@ from tacplan.experiments.trial import (
 )
 from tacplan.live import LiveOptions
 from tacplan.local.body_guard import BodyGuard, GuardParams
+from tacplan.local.maneuver import ManeuverPlanner
 from tacplan.local.mpc_gate import make_gate
 from tacplan.local.protocol import make_policy
 from tacplan.local.recovery import RecoveryParams, TrailRecovery
@@ -245,6 +246,7 @@ class ExploreSpecIn:
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
+    maneuver: bool = False  # a stall first plans a body maneuver along the path
     lift_bans: bool = True  # FrontierGoals: all frontiers banned -> the bans are lifted
     path_clearance_m: float = 0.0  # cost field: the clearance band beyond the inflation (m)
     path_clearance_cost: float = 0.0  # ... and its extra cost per metre at the lethal edge
@@ -389,7 +391,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
       only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain),
-      ``path_clearance_m`` / ``path_clearance_cost`` (the cost field's clearance band).
+      ``path_clearance_m`` / ``path_clearance_cost`` (the cost field's clearance band),
+      ``maneuver`` (a stall first plans a body maneuver to the path ahead,
+      :mod:`tacplan.local.maneuver`, before the trail recovery).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
@@ -405,8 +409,12 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     recovery and 2 in pivot back-offs reversing over never-touched ground. Guarding those
     (``reverse_blind``, ``guard_recovery``, ``recovery_give_up_s``: the defaults now):
     **12/20, 15/20, 6/20** with 3, 3, 2 body collisions — the failures became ``stuck``
-    (4, 2, 10). ``reverse_blind`` alone (recovery unguarded): room seeds 0–9 4/10
-    (``docs/explore.md`` has the table and what the failures are)."""
+    (4, 2, 10). ``reverse_blind`` alone (recovery unguarded): room seeds 0–9 4/10.
+    Then ``guard_turn``, ``probe_wait`` and ``lift_bans`` (the defaults now): **12/20,
+    18/20, 7/20** with 3, 1, 2 body collisions; with ``maneuver`` too 13/20, 18/20, 6/20
+    (not taken); a clearance band on the cost field (0.15 m, 2/m) instead: room and dog-leg
+    seeds 0–9 5/10 and 1/10 against 6/10 and 3/10 (``docs/explore.md`` has the tables and
+    what the failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
@@ -447,7 +455,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  TrailRecovery(RecoveryParams(give_up_s=spec.recovery_give_up_s))
                  if spec.recovery else None,
                  guard_senses=spec.body_guard,
-                 recovery_guarded=spec.guard_recovery), goals
+                 recovery_guarded=spec.guard_recovery,
+                 maneuver=ManeuverPlanner(world, rc.length_m, rc.width_m)
+                 if spec.maneuver else None), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

@@ -283,9 +283,11 @@ class BodyGuard:
             if (v, w) != (v_mps, omega_radps) and (v, w) != (0.0, 0.0))]
 
     def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
-               v_mps: float, omega_radps: float) -> GuardResult:
+               v_mps: float, omega_radps: float, substitute: bool = True) -> GuardResult:
         """The command to send for the wanted ``(v, ω)`` at ``t_s`` with the body at ``pose``
-        moving at ``(v0, ω0)`` (module docstring)."""
+        moving at ``(v0, ω0)`` (module docstring). With ``substitute`` False (a planned
+        maneuver) the wanted command goes out or the body stops — no other candidate, no
+        back-off — while the wait for unconfirmed ground runs as usual."""
         p = self.params
         cur = (v0_mps, w0_radps)
         self._tolerate_unknown = False
@@ -297,6 +299,12 @@ class BodyGuard:
             self._tolerate_unknown = t_s - self._unknown_since >= p.sense_wait_s
         else:
             self._unknown_since = None
+        if not substitute:
+            self._backoff_until = -math.inf
+            self._probe_key = None
+            if self.safe(wanted, v_mps):
+                return GuardResult(v_mps, omega_radps, False, False, wanted)
+            return GuardResult(0.0, 0.0, True, False, wanted)
         if t_s < self._backoff_until:
             back = self.check(pose, -p.backoff_v_mps, 0.0, *cur)
             if self.safe(back, -p.backoff_v_mps):

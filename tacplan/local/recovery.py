@@ -100,6 +100,16 @@ class TrailRecovery:
         """Whether a recovery is under way."""
         return self._active
 
+    def cancel(self) -> None:
+        """End a recovery that has just started (another response took the stall): the
+        stall clock restarts, the trail stays."""
+        self._active = False
+        self._hist.clear()
+
+    def restart_watch(self) -> None:
+        """Restart the stall clock (the body was driven by something else meanwhile)."""
+        self._hist.clear()
+
     def _record(self, t_s: float, x: float, y: float) -> None:
         if not self._trail or math.hypot(x - self._trail[-1][0],
                                          y - self._trail[-1][1]) >= self.params.spacing_m:

@@ -18,12 +18,13 @@ from tacplan.experiments.explore import (
     run_explore,
     shortest_egress_m,
 )
+from tacplan.local.guidance import PathGuide
 from tacplan.maps.grid import GridGeometry
 from tacplan.maps.world import WorldModel
 from tacplan.planners.costs import CostField, CostParams
 from tacplan.sim.course import load_course
 from tacplan.sim.geometry import point_in_polygon
-from tacplan.types import Command, PlanStatus, Pose2, RobotState
+from tacplan.types import Command, PlanStatus, Pose2, RobotState, SpeedLimit
 
 CFG = load_config(None)
 COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
@@ -188,3 +189,43 @@ def test_committed_goal_is_kept_until_no_longer_a_frontier():
                       params=CostParams(inflation_m=0.16))
     g2 = committed.goal(*there, 0.0, 5.0, field)
     assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > committed.keep_m
+
+
+@pytest.mark.parametrize("blocked", [False, True])
+def test_a_stall_plans_a_maneuver_along_the_path_else_the_trail_recovery(blocked):
+    """``maneuver``: a body stalled for the recovery's ``stall_s`` on a path gets a planned
+    maneuver toward the path ahead (the recovery's trail is not used and the goal stays);
+    when the way along the path is touched shut, the trail recovery runs as before."""
+    world = WorldModel(CFG, GridGeometry(0.025, -2.0, -2.0, 160, 160))
+    world.mark_free(np.arange(world.geometry.size), -3.0)
+    if blocked:  # a touched wall across the way 0.35 m ahead
+        y = np.linspace(-1.5, 1.5, 121)
+        for _ in range(2):
+            world.add_contact_points(0.0, np.full_like(y, 0.45), y)
+    stack, _ = build_explore_stack(CFG, world, ExploreSpecIn(maneuver=True))
+    assert stack.maneuver is not None
+    stack.path_guide = PathGuide(np.array([[-0.5, 0.0], [0.5, 0.0], [0.5, 1.5]]), False,
+                                 0.0, 0.0)
+    limit = SpeedLimit(0.2, "m3", "policy")
+    trail = [Pose2(-0.02 * i, 0.0, 0.0) for i in range(15, 0, -1)]  # came from the west
+    t = 0.0
+    for p in trail:
+        stack._recover(t, p, Command(0.2, 0.0), limit)
+        t += 0.1
+    here = Pose2(0.0, 0.0, 0.0)
+    sources = set()
+    while t < 12.0:
+        cmd, lim = stack._recover(t, here, Command(0.2, 0.0), limit)
+        sources.add(lim.source)
+        if lim.source != "m3":
+            break
+        t += 0.05
+    if blocked:
+        assert sources == {"m3", "recovery"} and stack.maneuvers["no_plan"] == 1
+        assert cmd.v_mps <= 0.0  # back along the trail (it lies behind the body)
+    else:
+        assert sources == {"m3", "maneuver"} and stack.maneuvers["planned"] == 1
+        assert not stack.recovery.active and stack._maneuver_run is not None
+        assert cmd.v_mps > 0.0 or cmd.omega_radps != 0.0
+    # stall_s (4 s) after the last pose more than stall_m (5 cm) away (t = 1.2 s)
+    assert 5.2 <= t <= 5.5

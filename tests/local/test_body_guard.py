@@ -264,3 +264,21 @@ def test_the_probe_is_sensed_then_taken_after_the_wait():
         res = plain.filter(t, pose, 0.0, 0.0, 0.3, 0.0)
         assert res.sense is None and (res.v_mps, res.omega_radps) == (first.v_mps,
                                                                       first.omega_radps)
+
+
+def test_without_substitutes_the_wanted_command_goes_out_or_the_body_stops():
+    """A planned maneuver's command: no creep, turn or back-off instead of it."""
+    guard = _guard(GuardParams(turn_radps=0.6, sense_wait_s=1.0))
+    pose = _corner_ahead_right(guard)
+    blocked = guard.filter(0.0, pose, 0.0, 0.0, 0.3, 0.0, substitute=False)
+    assert (blocked.v_mps, blocked.omega_radps, blocked.backoff) == (0.0, 0.0, False)
+    assert blocked.changed and blocked.wanted.occupied > 0
+    clear = guard.filter(0.1, pose, 0.0, 0.0, -0.06, 0.0, substitute=False)
+    assert (clear.v_mps, clear.omega_radps, clear.changed) == (-0.06, 0.0, False)
+    unknown = _guard(GuardParams(sense_wait_s=1.0))
+    here = Pose2(0.0, 0.0, 0.0)
+    unknown.world.mark_footprint(here)
+    first = unknown.filter(0.0, here, 0.0, 0.0, 0.3, 0.0, substitute=False)
+    assert (first.v_mps, first.omega_radps) == (0.0, 0.0)  # waits for the arm
+    later = unknown.filter(1.5, here, 0.0, 0.0, 0.3, 0.0, substitute=False)
+    assert (later.v_mps, later.omega_radps, later.changed) == (0.3, 0.0, False)
