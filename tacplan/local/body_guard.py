@@ -213,11 +213,7 @@ class BodyGuard:
         if not swept.any():
             return SweptCheck(0, 0, np.empty((0, 2)))
         occ = self.world.occupancy
-        ok_x = (jx >= 0) & (jx < g.nx)
-        ok_y = (jy >= 0) & (jy < g.ny)
-        lo = np.zeros(gx.shape)  # off the grid: log-odds 0, unknown
-        sub = occ.logodds[np.ix_(np.clip(jy, 0, g.ny - 1), np.clip(jx, 0, g.nx - 1))]
-        lo = np.where(ok_y[:, None] & ok_x[None, :], sub, lo)
+        lo = occ.window(jy, jx)  # off the grid: log-odds 0, unknown
         touched = lo > occ.l_occupied
         if p.grow_m > 0 and touched.any():  # unknown ground next to a contact: the obstacle
             r = p.grow_m / g.resolution_m

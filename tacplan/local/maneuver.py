@@ -153,11 +153,7 @@ class ManeuverPlanner:
         jx = np.arange(int(ix[0]), int(ix[1]) + 1)
         jy = np.arange(int(iy[0]), int(iy[1]) + 1)
         occ = self.world.occupancy
-        inx = (jx >= 0) & (jx < g.nx)
-        iny = (jy >= 0) & (jy < g.ny)
-        lo = np.zeros((jy.size, jx.size))  # off the grid: unknown
-        sub = occ.logodds[np.ix_(np.clip(jy, 0, g.ny - 1), np.clip(jx, 0, g.nx - 1))]
-        lo = np.where(iny[:, None] & inx[None, :], sub, lo)
+        lo = occ.window(jy, jx)  # off the grid: unknown
         cx, cy = g.cell_centre(jx, jy)
         touched = lo > occ.l_occupied
         unknown = (lo >= occ.l_free) & ~touched

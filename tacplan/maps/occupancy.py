@@ -47,6 +47,14 @@ class Occupancy:
         """Flat log-odds with the off-grid sentinel (value 0) at index ``size``."""
         return self._store
 
+    def window(self, jy: np.ndarray, jx: np.ndarray) -> np.ndarray:
+        """Log-odds at rows ``jy`` × columns ``jx`` (1-D cell indices, which may leave the
+        grid): ``(len(jy), len(jx))``, 0 (unknown) off the grid."""
+        ny, nx = self.logodds.shape
+        sub = self.logodds[np.ix_(np.clip(jy, 0, ny - 1), np.clip(jx, 0, nx - 1))]
+        inside = ((jy >= 0) & (jy < ny))[:, None] & ((jx >= 0) & (jx < nx))[None, :]
+        return np.where(inside, sub, 0.0)
+
     def add(self, flat_cells: np.ndarray, delta: float, unique: bool = False) -> np.ndarray:
         """Add ``delta`` once to each listed cell (duplicates count once), clamped.
 

@@ -291,6 +291,16 @@ class CostField:
         ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
         return np.unique(yy[ok] * nx + xx[ok])
 
+    def _hits(self, source: np.ndarray, region: np.ndarray, dy: np.ndarray,
+              dx: np.ndarray) -> np.ndarray:
+        """``(len(region), len(dy))``: whether each flat cell of ``region`` shifted by each
+        offset ``(dy, dx)`` is an in-grid ``source`` cell."""
+        nx, ny = self.geometry.nx, self.geometry.ny
+        yy = (region // nx)[:, None] + dy[None, :]
+        xx = (region % nx)[:, None] + dx[None, :]
+        ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
+        return source[np.where(ok, yy, 0), np.where(ok, xx, 0)] & ok
+
     def updated(self, cells: np.ndarray, state: np.ndarray, memory: np.ndarray | None = None,
                 *, probability: np.ndarray | None = None,
                 version: int | None = None) -> tuple[CostField, np.ndarray]:
@@ -370,37 +380,25 @@ class CostField:
         src_changed = cells[src_c != self.source.reshape(-1)[cells]]
         source, lethal, band = self.source, self.lethal, self.band
         todo = cells
+        if src_changed.size:
+            source = with_values(self.source, src_c)
         if src_changed.size and p.banded:  # distances to the nearest source change near them
-            src_full = with_values(self.source, src_c)
             by, bx, bd = self._offsets(p.inflation_m + p.clearance_m)
             bregion = self._around(src_changed, by, bx)
             if bregion.size * by.size > 4 * n:  # the local pass would not pay
                 full = CostField(g, st, mem, p, probability=prob, version=ver)
                 return full, full.changed_cells(self)
-            nx, ny = g.nx, g.ny
-            yy = (bregion // nx)[:, None] + by[None, :]
-            xx = (bregion % nx)[:, None] + bx[None, :]
-            ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
-            hit = src_full[np.where(ok, yy, 0), np.where(ok, xx, 0)] & ok
-            dmin = np.where(hit, bd[None, :], np.inf).min(axis=1)
-            if not src_full.any() or src_full.all():
-                bvals = np.zeros(bregion.size)
-            else:
-                bvals = self._band_of(dmin)
-            band = with_values_at(self.band, bregion, bvals)
+            hit = self._hits(source, bregion, by, bx)
+            dmin = np.where(hit, bd[None, :], np.inf).min(axis=1)  # inf: no source near
+            band = with_values_at(self.band, bregion, self._band_of(dmin))
             todo = np.union1d(todo, bregion)
         if src_changed.size:
-            source = with_values(self.source, src_c)
             dy, dx = self._disk()
             region = self._around(src_changed, dy, dx)  # cells whose lethality may change
             if region.size * dy.size > 4 * n:  # the local pass would not pay
                 full = CostField(g, st, mem, p, probability=prob, version=ver)
                 return full, full.changed_cells(self)
-            nx, ny = g.nx, g.ny
-            yy = (region // nx)[:, None] + dy[None, :]
-            xx = (region % nx)[:, None] + dx[None, :]
-            ok = (yy >= 0) & (yy < ny) & (xx >= 0) & (xx < nx)
-            hit = source[np.where(ok, yy, 0), np.where(ok, xx, 0)] & ok
+            hit = self._hits(source, region, dy, dx)
             lethal = self.lethal.copy()
             lethal.reshape(-1)[region] = hit.any(axis=1)
             lethal = _readonly(lethal)

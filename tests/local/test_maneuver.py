@@ -132,12 +132,16 @@ def _bend(world: WorldModel, width_m: float) -> None:
            & (x < 0.6))
 
 
-def test_a_bend_wider_than_the_turning_body_is_planned_with_turns():
+def _bend_plan() -> tuple[WorldModel, ManeuverPlanner, Pose2, list[Primitive] | None]:
     world = _world()
     _bend(world, 0.62)
     pl = _planner(world, max_expansions=8000)
     start = Pose2(0.1, 0.0, 0.0)
-    plan = pl.plan(start, (0.6, 0.45), 0.5 * math.pi)
+    return world, pl, start, pl.plan(start, (0.6, 0.45), 0.5 * math.pi)
+
+
+def test_a_bend_wider_than_the_turning_body_is_planned_with_turns():
+    world, pl, start, plan = _bend_plan()
     assert plan is not None
     turned = sum(q.amount for q in plan if q.direction == 0) + \
         sum(q.direction * q.amount * q.curvature for q in plan if q.direction != 0)
@@ -195,11 +199,7 @@ def test_start_in_contact_has_no_plan_and_bad_params_name_the_field():
 
 
 def test_the_run_drives_a_plan_to_its_end_on_a_unicycle():
-    world = _world()
-    _bend(world, 0.62)
-    pl = _planner(world, max_expansions=8000)
-    start = Pose2(0.1, 0.0, 0.0)
-    plan = pl.plan(start, (0.6, 0.45), 0.5 * math.pi)
+    _, pl, start, plan = _bend_plan()
     assert plan is not None
     run = ManeuverRun(plan, 0.0, start, pl.params)
     x, y, th, t, dt = start.x_m, start.y_m, start.yaw_rad, 0.0, 1.0 / 83
