@@ -414,6 +414,9 @@ class Stack:
         self.recovery = recovery
         # a stall first asks the maneuver planner for a way on along the path (guarded
         # recovery only); the trail recovery runs when it finds none
+        if maneuver is not None and not (recovery is not None and recovery_guarded):
+            raise InputError("a maneuver planner needs the guarded trail recovery: its "
+                             "stall watch starts it and the guards check its commands")
         self.maneuver = maneuver
         self._maneuver_run: ManeuverRun | None = None
         self.maneuvers = {"planned": 0, "completed": 0, "no_plan": 0}

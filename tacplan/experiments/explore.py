@@ -280,6 +280,9 @@ class ExploreSpecIn:
                              "is the body guard on touched cells only, without sensing)")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
+        if self.maneuver and not (self.recovery and self.guard_recovery):
+            raise InputError("maneuver: needs recovery and guard_recovery (the stall watch "
+                             "starts it, the guards check its commands)")
         if self.reverse_blind is not None and not self.reverse_blind >= 0:
             raise InputError(f"reverse_blind {self.reverse_blind}: must be >= 0")
 

@@ -244,10 +244,13 @@ class BodyGuard:
         once the tentacle has been aimed at them for ``sense_wait_s``); with
         ``blind_cells`` set, also at most that many UNKNOWN cells the arm cannot reach;
         reversing (``v_mps < 0``), also :meth:`reverse_ok`."""
+        return self._passable(c, v_mps) and (self._tolerate_unknown or
+                                             c.unknown <= self.params.unknown_cells)
+
+    def _passable(self, c: SweptCheck, v_mps: float) -> bool:
+        """:meth:`safe` but for the UNKNOWN cells the arm can still confirm."""
         p = self.params
-        return c.occupied == 0 and (self._tolerate_unknown or
-                                    c.unknown <= p.unknown_cells) and \
-            (p.blind_cells is None or c.blind <= p.blind_cells) and \
+        return c.occupied == 0 and (p.blind_cells is None or c.blind <= p.blind_cells) and \
             (v_mps >= 0.0 or self.reverse_ok(c))
 
     def reverse_ok(self, c: SweptCheck) -> bool:
@@ -314,12 +317,11 @@ class BodyGuard:
         for v, w in self.candidates(v_mps, omega_radps, side):
             c = self.check(pose, v, w, *cur)
             if self.safe(c, v):
-                self._probe_key = None if probe is None else self._probe_key
+                if probe is None:
+                    self._probe_key = None
                 return GuardResult(v, w, True, False, wanted,
                                    None if probe is None else probe[2])
-            if p.probe_wait and probe is None and wanted.occupied and c.occupied == 0 and \
-                    (p.blind_cells is None or c.blind <= p.blind_cells) and \
-                    (v >= 0.0 or self.reverse_ok(c)):
+            if p.probe_wait and probe is None and wanted.occupied and self._passable(c, v):
                 probe = (v, w, c)
                 if self._probe_key != (v, w):
                     self._probe_key, self._probe_since = (v, w), t_s

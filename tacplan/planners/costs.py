@@ -273,16 +273,6 @@ class CostField:
         return CostField(self.geometry, state, memory, self.params,
                          probability=probability, version=self.version + 1)
 
-    def _disk(self) -> tuple[np.ndarray, np.ndarray]:
-        """Offsets ``(dy, dx)`` of the cells whose centres lie within ``inflation_m`` of a
-        cell's centre — the same test as :meth:`_inflate`'s distance transform."""
-        r = self.params.inflation_m
-        res = self.geometry.resolution_m
-        k = math.floor(r / res) + 1
-        dy, dx = np.mgrid[-k:k + 1, -k:k + 1]
-        inside = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * res <= r + 1e-9 * res
-        return dy[inside].ravel(), dx[inside].ravel()
-
     def _around(self, flat: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """Unique in-grid flat indices of ``flat`` shifted by every offset ``(dy, dx)``."""
         nx, ny = self.geometry.nx, self.geometry.ny
@@ -393,7 +383,7 @@ class CostField:
             band = with_values_at(self.band, bregion, self._band_of(dmin))
             todo = np.union1d(todo, bregion)
         if src_changed.size:
-            dy, dx = self._disk()
+            dy, dx, _ = self._offsets(p.inflation_m)  # _inflate's distance test
             region = self._around(src_changed, dy, dx)  # cells whose lethality may change
             if region.size * dy.size > 4 * n:  # the local pass would not pay
                 full = CostField(g, st, mem, p, probability=prob, version=ver)

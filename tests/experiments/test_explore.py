@@ -204,6 +204,10 @@ def test_a_stall_plans_a_maneuver_along_the_path_else_the_trail_recovery(blocked
             world.add_contact_points(0.0, np.full_like(y, 0.45), y)
     stack, _ = build_explore_stack(CFG, world, ExploreSpecIn(maneuver=True))
     assert stack.maneuver is not None
+    with pytest.raises(InputError, match="guard_recovery"):
+        ExploreSpecIn(maneuver=True, guard_recovery=False).check()
+    with pytest.raises(InputError, match="guarded trail recovery"):
+        build_explore_stack(CFG, world, ExploreSpecIn(maneuver=True, guard_recovery=False))
     stack.path_guide = PathGuide(np.array([[-0.5, 0.0], [0.5, 0.0], [0.5, 1.5]]), False,
                                  0.0, 0.0)
     limit = SpeedLimit(0.2, "m3", "policy")
