@@ -86,6 +86,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.probe_wait")
     ap.add_argument("--maneuver", action=on_off, default=None,
                     help="ExploreSpecIn.maneuver")
+    ap.add_argument("--turn-room", action=on_off, default=None,
+                    help="ExploreSpecIn.turn_room")
+    ap.add_argument("--pivot-strict", action=on_off, default=None,
+                    help="ExploreSpecIn.pivot_strict")
+    ap.add_argument("--guard-turn-hold", type=_or_off(float), default=None, metavar="S|off",
+                    help="body guard turn_hold_s (ExploreSpecIn.guard_turn_hold)")
     ap.add_argument("--lift-bans", action=on_off, default=None,
                     help="ExploreSpecIn.lift_bans")
     ap.add_argument("--touch-guard", action=on_off, default=None,
@@ -125,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                                       ("commit", args.commit), ("sense_lean", args.lean),
                                       ("lift_bans", args.lift_bans),
                                       ("maneuver", args.maneuver),
+                                      ("turn_room", args.turn_room),
+                                      ("pivot_strict", args.pivot_strict),
+                                      ("guard_turn_hold", args.guard_turn_hold),
                                       ("guard_turn", args.guard_turn),
                                       ("probe_wait", args.probe_wait),
                                       ("touch_guard", args.touch_guard),

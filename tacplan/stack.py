@@ -409,8 +409,22 @@ class Stack:
                  mid_arm: tuple[float, float] | None = None,
                  recovery: TrailRecovery | None = None, guard_senses: bool = True,
                  recovery_guarded: bool = False,
-                 maneuver: ManeuverPlanner | None = None) -> None:
+                 maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
+                 pivot_strict: bool = False) -> None:
         self.config = config
+        # a turn in place the guards keep refusing: first drive straight to where it is clear
+        if turn_room and guard is None and pivot is None:
+            raise InputError("turn_room needs the body guard or the pivot guard: their swept "
+                             "check finds the room to turn")
+        self.turn_room = turn_room
+        # the pivot guard's turn is also blocked where the body guard's check meets a
+        # touched cell (else it holds a turn the body guard then refuses: to-and-fro)
+        self.pivot_strict = pivot_strict
+        self._shift: tuple[float, float, float, float, float, float] | None = None
+        self._shift_after = -math.inf
+        self._jammed = 0.0  # this tick's turn rate the pivot guard found blocked both ways
+        self._refused_since: float | None = None
+        self.shifts = {"started": 0, "done": 0, "cancelled": 0, "in_place": 0, "none": 0}
         self.recovery = recovery
         # a stall first asks the maneuver planner for a way on along the path (guarded
         # recovery only); the trail recovery runs when it finds none
@@ -548,6 +562,15 @@ class Stack:
             if self.pivot is not None:
                 command = (self._pivot_check(state, command) if recovering else
                            self._pivot_turn(state, command))
+            shifting = False
+            if self.turn_room:
+                if recovering:
+                    self._shift, self._refused_since = None, None
+                else:
+                    command, shifting = self._turn_room(state, command, decision)
+                    if shifting:
+                        limit = SpeedLimit(abs(command.v_mps), "shift", "room to turn")
+            self._jammed = 0.0
             sensing = self.guard is not None and self.guard_senses
             if self.sense_lean and not sensing:
                 command = Command(command.v_mps, command.omega_radps,
@@ -555,7 +578,10 @@ class Stack:
             if self.guard is not None:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps,
-                                              substitute=self._maneuver_run is None)
+                                              substitute=self._maneuver_run is None and
+                                              not shifting)
+                if self.turn_room:
+                    self._watch_refusal(state.t_s, command, guard_res, shifting)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
                                   self._sense(pose, decision, guard_res) if sensing
                                   else command.tentacle)
@@ -667,7 +693,9 @@ class Stack:
         body (``self.pivot``'s check, OCCUPIED cells only) must not meet a touched cell; else
         the other direction is taken when that one is clear, and once both were blocked in one
         turn the body backs off straight at ``PIVOT_BACK_V_MPS`` for ``PIVOT_BACK_S`` when
-        that is clear (room to turn; no see-saw between two blocked directions)."""
+        that is clear (room to turn; no see-saw between two blocked directions). With
+        ``pivot_strict`` a direction is blocked, too, where the body guard's check of it
+        meets a touched cell (its margin and horizon differ from the pivot guard's)."""
         t = state.t_s
         pivot = self.pivot
         assert pivot is not None
@@ -692,10 +720,14 @@ class Stack:
             if sg in self._pivot_blocked:
                 continue
             c = pivot.check(state.odom, command.v_mps, sg * w, state.v_mps, state.omega_radps)
-            if c.occupied == 0:
+            if c.occupied == 0 and not (self.pivot_strict and self.guard is not None and
+                                        self.guard.check(state.odom, command.v_mps, sg * w,
+                                                         state.v_mps,
+                                                         state.omega_radps).occupied):
                 self._pivot_sign = sg
                 return Command(command.v_mps, sg * w, command.tentacle)
             self._pivot_blocked.add(sg)
+        self._jammed = w  # both ways blocked: Stack._turn_room may find room
         back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
                            state.omega_radps)
         self._pivot_blocked = set()
@@ -705,6 +737,81 @@ class Stack:
             return Command(-self.PIVOT_BACK_V_MPS, 0.0, command.tentacle)
         self._pivot_sign = sign
         return Command(command.v_mps, sign * w, command.tentacle)
+
+    #: :meth:`_turn_room`: a turn in place the body guard refuses this long asks for room (s);
+    SHIFT_REFUSED_S = 0.5
+    #: the shift's speed (m/s), its longest (m) and step (m), its time allowance beyond
+    #: ``|d| / v`` (s), and the least time between two searches (s).
+    SHIFT_V_MPS = 0.06
+    SHIFT_MAX_M = 0.3
+    SHIFT_STEP_M = 0.03
+    SHIFT_SLACK_S = 2.0
+    SHIFT_GAP_S = 1.0
+
+    def _turn_room(self, state: RobotState, command: Command, decision: Decision
+                   ) -> tuple[Command, bool]:
+        """Room to turn (explore, ``turn_room``): a turn in place that both directions of
+        the pivot guard refused (it would back off 3 cm and try again), or that the body
+        guard has refused for ``SHIFT_REFUSED_S``, is replaced by a straight *shift* along
+        the body axis to the nearest place from which the turn to the policy's heading is
+        clear (:meth:`BodyGuard.turn_room` of the body guard, else the pivot guard; at most
+        ``SHIFT_MAX_M``), driven at ``SHIFT_V_MPS`` by odometry; when it ends the pivot
+        guard turns the way found clear. A shift ends at its distance, after ``|d|/v +
+        SHIFT_SLACK_S``, or when the body guard stops it on a touched cell; searches are
+        ``SHIFT_GAP_S`` apart. Returns the command and whether it is a shift."""
+        t = state.t_s
+        pose = state.odom
+        if self._shift is not None:
+            x0, y0, yaw0, d, until, sign = self._shift
+            done = (pose.x_m - x0) * math.cos(yaw0) + (pose.y_m - y0) * math.sin(yaw0)
+            if abs(done) < abs(d) - 0.005 and t < until:
+                return Command(math.copysign(self.SHIFT_V_MPS, d), 0.0, command.tentacle), True
+            self._shift = None
+            self.shifts["done" if t < until else "cancelled"] += 1
+            self._shift_after = t + self.SHIFT_GAP_S
+            self._pivot_sign, self._pivot_t_s = sign, t  # turn the way found clear
+            return command, False
+        refused = self._refused_since is not None and t - self._refused_since >= \
+            self.SHIFT_REFUSED_S
+        w = self._jammed or (abs(command.omega_radps) if refused and
+                             self._turns_in_place(command) else 0.0)
+        if not (w and t >= self._shift_after and math.isfinite(decision.rel_heading_rad)):
+            return command, False
+        guard = self.guard if self.guard is not None else self.pivot
+        assert guard is not None
+        self._shift_after = t + self.SHIFT_GAP_S
+        self._refused_since = None
+        room = guard.turn_room(pose, decision.rel_heading_rad, self.SHIFT_MAX_M,
+                               self.SHIFT_STEP_M)
+        if room is None:
+            self.shifts["none"] += 1
+            return command, False
+        d, sign = room
+        self._pivot_sign, self._pivot_t_s = sign, t
+        self._pivot_back_until = -math.inf
+        if d == 0.0:
+            self.shifts["in_place"] += 1
+            return Command(0.0, sign * w, command.tentacle), False
+        self.shifts["started"] += 1
+        self._shift = (pose.x_m, pose.y_m, pose.yaw_rad, d, t + abs(d) / self.SHIFT_V_MPS +
+                       self.SHIFT_SLACK_S, sign)
+        return Command(math.copysign(self.SHIFT_V_MPS, d), 0.0, command.tentacle), True
+
+    def _watch_refusal(self, t_s: float, command: Command, res: GuardResult,
+                       shifting: bool) -> None:
+        """Track how long the body guard has refused a turn in place on touched cells (for
+        :meth:`_turn_room`); a shift it stops on a touched cell is cancelled."""
+        if shifting:
+            if res.changed and res.wanted.occupied and self._shift is not None:
+                self._shift = None
+                self.shifts["cancelled"] += 1
+                self._shift_after = t_s + self.SHIFT_GAP_S
+            return
+        if self._turns_in_place(command) and res.changed and res.wanted.occupied:
+            if self._refused_since is None:
+                self._refused_since = t_s
+        else:
+            self._refused_since = None
 
     @classmethod
     def _turns_in_place(cls, command: Command) -> bool:

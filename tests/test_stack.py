@@ -606,6 +606,93 @@ def test_pivot_guard_keeps_the_turn_direction(monkeypatch):
     assert step(stack, k + 1).command.omega_radps == -W_MAX
 
 
+@pytest.mark.parametrize("strict", [False, True])
+def test_pivot_strict_turns_the_way_the_body_guard_also_passes(monkeypatch, strict):
+    """A touched cell the body guard's turn check meets (its box is 1 cm larger) and the
+    pivot guard's does not: the pivot guard holds the left turn and the body guard replaces
+    it (here by an arc); with ``pivot_strict`` the pivot guard turns right, which the body
+    guard passes."""
+    from tacplan.local.body_guard import BodyGuard, GuardParams
+    stack = _pivot_stack(monkeypatch, W_MAX)
+    rc, tc = DEFAULT.robot, DEFAULT.tentacle
+    stack.guard = BodyGuard(stack.world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                            (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
+                            GuardParams(turn_radps=0.6))
+    stack.pivot_strict = strict
+    stack.world.mark_free(np.arange(stack.world.geometry.size), -1.0)
+    a = math.radians(55.0)
+    _touch(stack, (0.3 * math.cos(a), 0.3 * math.sin(a)))
+    s = COURSE.start
+    assert stack.pivot.check(s, 0.0, W_MAX).occupied == 0
+    assert stack.guard.check(s, 0.0, W_MAX).occupied > 0
+    assert stack.guard.check(s, 0.0, -W_MAX).occupied == 0
+    res = step(stack, 1)
+    if strict:
+        assert res.command.omega_radps == -W_MAX and not res.guard.changed
+    else:
+        assert res.guard.changed and (res.command.v_mps, res.command.omega_radps) != (
+            0.0, W_MAX)
+
+
+def _turn_to(stack: Stack, target_rad: float):
+    """A ``decide`` replacement: turn in place at full rate toward the world heading
+    ``target_rad`` (stop within 3°), with the chosen heading reported."""
+    real = stack.policy.decide
+
+    def decide(inp):
+        d = real(inp)
+        rel = math.remainder(target_rad - inp.pose.yaw_rad, 2 * math.pi)
+        w = 0.0 if abs(rel) < math.radians(3.0) else math.copysign(W_MAX, rel)
+        return Decision(Command(0.0, w, d.command.tentacle), target_rad, rel, d.index,
+                        d.headings_rad, d.costs, d.d_ahead_m, False, d.policy)
+
+    return decide
+
+
+def test_turn_room_backs_a_jammed_nose_out_then_turns(monkeypatch):
+    """The nose between two touched cells (beside both front corners): turning in place is
+    blocked both ways. With ``turn_room`` the body backs straight out (limit ``shift``) by
+    the shift :meth:`BodyGuard.turn_room` finds, then turns the way it found clear to the
+    heading. (Perfect odometry, the commands integrated.)"""
+    from tacplan.local.body_guard import BodyGuard, GuardParams
+    stack = make_stack("layered-dstar")
+    rc, tc = DEFAULT.robot, DEFAULT.tentacle
+
+    def guard(params):
+        return BodyGuard(stack.world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                         (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
+                         params)
+
+    stack.pivot = guard(GuardParams(margin_m=0.02, hold_s=0.4, reverse_blind_cells=3))
+    stack.guard = guard(GuardParams(reverse_blind_cells=3, turn_radps=0.6, probe_wait=True))
+    stack.turn_room = True
+    stack.world.mark_free(np.arange(stack.world.geometry.size), -1.0)
+    _touch(stack, (0.12, 0.185))
+    _touch(stack, (0.12, -0.185))
+    s = COURSE.start
+    target = s.yaw_rad + math.pi / 2
+    d, sign = stack.guard.turn_room(s, math.pi / 2)
+    assert d < -0.06 and sign == 1.0  # more than two of the pivot guard's back-offs
+    monkeypatch.setattr(stack.policy, "decide", _turn_to(stack, target))
+    x, y, yaw = s.x_m, s.y_m, s.yaw_rad
+    sources, ws = [], []
+    for k in range(int(5.0 / DT)):
+        res = stack.tick(RobotState(k * DT, Pose2(x, y, yaw), 0.0, 0.0, 0.0), [])
+        c = res.command
+        sources.append(res.limit.source)
+        ws.append(c.omega_radps)
+        yaw += c.omega_radps * DT
+        x += c.v_mps * DT * math.cos(yaw)
+        y += c.v_mps * DT * math.sin(yaw)
+    n = sources.count("shift")
+    assert sources[0] == "shift" and sources[:n] == ["shift"] * n
+    assert all(w == 0.0 for w in ws[:n]) and all(w >= 0.0 for w in ws)
+    assert stack.shifts["started"] == stack.shifts["done"] == 1
+    back = (x - s.x_m) * math.cos(s.yaw_rad) + (y - s.y_m) * math.sin(s.yaw_rad)
+    assert back == pytest.approx(d, abs=0.01)
+    assert abs(math.remainder(target - yaw, 2 * math.pi)) < math.radians(5.0)
+
+
 @pytest.mark.parametrize("rel_deg", [-180.0, -90.0, -20.0, 0.0, 10.0, 75.0, 179.0])
 def test_lean_sweep_leans_toward_the_turn_within_the_joint(rel_deg):
     tc = Stack.lean_sweep(math.radians(rel_deg))

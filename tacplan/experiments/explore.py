@@ -248,6 +248,9 @@ class ExploreSpecIn:
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
     maneuver: bool = False  # a stall first plans a body maneuver along the path
     lift_bans: bool = True  # FrontierGoals: all frontiers banned -> the bans are lifted
+    turn_room: bool = False  # a refused turn in place first shifts to where it is clear
+    pivot_strict: bool = False  # the pivot guard's turns also pass the body guard's check
+    guard_turn_hold: float | None = None  # body guard turn_hold_s (a substitute's direction)
     path_clearance_m: float = 0.0  # cost field: the clearance band beyond the inflation (m)
     path_clearance_cost: float = 0.0  # ... and its extra cost per metre at the lethal edge
     record: RecordOptions = field(default_factory=RecordOptions)
@@ -280,6 +283,12 @@ class ExploreSpecIn:
                              "is the body guard on touched cells only, without sensing)")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
+        if self.guard_turn_hold is not None and not (math.isfinite(self.guard_turn_hold) and
+                                                     self.guard_turn_hold > 0):
+            raise InputError(f"guard_turn_hold {self.guard_turn_hold}: must be > 0 (s)")
+        if self.turn_room and not (self.body_guard or self.touch_guard or self.pivot_guard):
+            raise InputError("turn_room: needs body_guard, touch_guard or pivot_guard (their "
+                             "swept check finds the room to turn)")
         if self.maneuver and not (self.recovery and self.guard_recovery):
             raise InputError("maneuver: needs recovery and guard_recovery (the stall watch "
                              "starts it, the guards check its commands)")
@@ -446,7 +455,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
         guard = body_guard(GuardParams(blind_cells=spec.blind_cells, grow_m=spec.grow_m,
                                        reverse_blind_cells=spec.reverse_blind,
                                        turn_radps=spec.guard_turn,
-                                       probe_wait=spec.probe_wait))
+                                       probe_wait=spec.probe_wait,
+                                       turn_hold_s=spec.guard_turn_hold))
     elif spec.touch_guard:  # touched cells only: any number of unconfirmed ones, no sensing
         guard = body_guard(GuardParams(margin_m=0.02, unknown_cells=1 << 30,
                                        reverse_blind_cells=spec.reverse_blind))
@@ -460,7 +470,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  guard_senses=spec.body_guard,
                  recovery_guarded=spec.guard_recovery,
                  maneuver=ManeuverPlanner(world, rc.length_m, rc.width_m)
-                 if spec.maneuver else None), goals
+                 if spec.maneuver else None, turn_room=spec.turn_room,
+                 pivot_strict=spec.pivot_strict), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

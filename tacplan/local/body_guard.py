@@ -29,19 +29,23 @@ back-off's premise, that the ground behind is the trail, fails after a turn in p
 
 **Choice.** When the wanted command is safe it goes out unchanged. Otherwise the guard takes
 the safe candidate nearest it — ``ω`` in {ω, ω/2, ω/4, 0} × ``v`` in {v, v_creep, v_creep/2,
-0} (an arc clears a wall a turn in place would hit), nearness ``|Δω|·w_omega + |Δv|`` —
-with ``turn_radps`` set (None by default) also ``ω`` in {±turn, ±turn/2}, and a turn toward
-the side of the wanted motion's OCCUPIED swept cells costs ``w_omega · turn`` more: a wanted
+0} (an arc clears a wall a turn in place would hit), nearness ``|Δω|·w_omega + |Δv|`` — with
+``turn_radps`` set (None by default) also ``ω`` in {±turn, ±turn/2}, and a turn toward the
+side of the wanted motion's OCCUPIED swept cells costs ``w_omega · turn`` more: a wanted
 straight line that grazes a touched corner is otherwise refused with nothing but straight
-creeps to offer. With ``probe_wait`` (off by default), when the wanted motion meets an
+creeps to offer. With ``turn_hold_s`` set (None by default), a substitute that turns the
+other way than the wanted motion (or turns when it goes straight) holds that direction for
+``turn_hold_s``: no candidate turning the opposite way is taken meanwhile — else a body
+beside a touched cell turns to and fro between the two nearest safe turns, the one made safe
+by the other's motion. With ``probe_wait`` (off by default), when the wanted motion meets an
 OCCUPIED cell, the nearest candidate blocked only by unconfirmed ground the arm can reach
 (the *probe*) is what the tentacle is aimed at (``GuardResult.sense``), and once the same
 probe has been wanted for ``sense_wait_s`` it is taken as the wanted motion would be: the
 wait for unconfirmed ground applied to the way round, not only to the way that is blocked.
-When no candidate moves the body at all, the guard backs off straight at ``backoff_v_mps`` for
-``backoff_s`` (the ground behind is the trail the body came along; checked the same way),
-else stops. :class:`GuardResult` tells the stack where the unconfirmed cells were, so the
-tentacle can be pointed at them (active sensing).
+When no candidate moves the body at all, the guard backs off straight at ``backoff_v_mps``
+for ``backoff_s`` (the ground behind is the trail the body came along; checked the same
+way), else stops. :class:`GuardResult` tells the stack where the unconfirmed cells were, so
+the tentacle can be pointed at them (active sensing).
 
 Frames: world (odometry) frame, metres, radians; ``v`` forward, ``ω`` CCW.
 """
@@ -78,8 +82,12 @@ class GuardParams:
     reverse_blind_cells: int | None = None
     turn_radps: float | None = None
     probe_wait: bool = False
+    turn_hold_s: float | None = None
 
     def __post_init__(self) -> None:
+        if self.turn_hold_s is not None and not (math.isfinite(self.turn_hold_s) and
+                                                 self.turn_hold_s > 0):
+            raise InputError(f"body guard turn_hold_s = {self.turn_hold_s!r}: out of range")
         if self.turn_radps is not None and not (math.isfinite(self.turn_radps) and
                                                 self.turn_radps > 0):
             raise InputError(f"body guard turn_radps = {self.turn_radps!r}: out of range")
@@ -182,16 +190,26 @@ class BodyGuard:
         self._tolerate_unknown = False
         self._probe_key: tuple[float, float] | None = None
         self._probe_since = -math.inf
+        self._held_sign = 0.0  # turn_hold_s: the direction of a substitute turned away
+        self._held_until = -math.inf
         self.checks = 0
 
     def check(self, pose: Pose2, v_mps: float, omega_radps: float, v0_mps: float = 0.0,
               w0_radps: float = 0.0) -> SweptCheck:
         """The swept check of ``(v, ω)`` from ``pose`` moving at ``(v0, ω0)``."""
-        self.checks += 1
-        g = self.world.geometry
         p = self.params
         px, py, pth = rollout(pose, v0_mps, w0_radps, v_mps, omega_radps, p.hold_s,
                               self.accel_mps2, p.alpha_radps2)
+        return self.sweep(pose, px, py, pth)
+
+    def sweep(self, pose: Pose2, px: np.ndarray, py: np.ndarray,
+              pth: np.ndarray) -> SweptCheck:
+        """The swept check of the body moving from ``pose`` through the poses
+        ``(px, py, pth)`` (arrays of one length, world frame): what :meth:`check` counts for
+        a rollout, for any sequence of poses."""
+        self.checks += 1
+        g = self.world.geometry
+        p = self.params
         reach = self.radius_m + g.resolution_m + p.grow_m  # contacts just outside count
         x0, x1 = min(px.min(), pose.x_m) - reach, max(px.max(), pose.x_m) + reach
         y0, y1 = min(py.min(), pose.y_m) - reach, max(py.max(), pose.y_m) + reach
@@ -238,6 +256,47 @@ class BodyGuard:
             unknown &= reach
         return SweptCheck(n_occ, int(np.count_nonzero(unknown)),
                           np.column_stack([gx[unknown], gy[unknown]]), blind, side)
+
+    #: :meth:`turn_room`'s pose spacing along the shift (m) and the turn (rad).
+    TURN_ROOM_STEP_M = 0.01
+    TURN_ROOM_STEP_RAD = math.radians(5.0)
+
+    def turn_room(self, pose: Pose2, turn_rad: float, max_m: float = 0.3,
+                  step_m: float = 0.03, overshoot_rad: float = 0.25
+                  ) -> tuple[float, float] | None:
+        """Where along its axis the body has room to turn in place by ``turn_rad``: the
+        shift ``d`` (m, + forward) of least ``|d|`` ≤ ``max_m`` (multiples of ``step_m``,
+        backward first at equal ``|d|``) and the turn direction (±1) such that driving
+        straight by ``d`` and then turning through ``turn_rad`` (either way round: the short
+        way first, ``overshoot_rad`` beyond it) sweeps no OCCUPIED cell, a backward shift
+        passes :meth:`reverse_ok` and a forward one sweeps no UNKNOWN cell (the shift
+        ignores the rays' free distance: it goes only over ground known to be free); None
+        when there is none. ``d = 0`` (no shift) is
+        tried first. Poses every 1 cm and 5° (``TURN_ROOM_STEP_*``)."""
+        short = math.remainder(turn_rad, 2 * math.pi) + 0.0  # no -0.0
+        turns = [short, short - math.copysign(2 * math.pi, short)] if short else [0.0]
+        c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        n = math.floor(max_m / step_m + 1e-9)
+        for k in range(n + 1):
+            for d in ((0.0,) if k == 0 else (-k * step_m, k * step_m)):
+                m = max(1, math.ceil(abs(d) / self.TURN_ROOM_STEP_M))
+                f = np.linspace(0.0, d, m + 1)[1:] if d else np.zeros(1)
+                sx, sy = pose.x_m + f * c0, pose.y_m + f * s0
+                if d:
+                    shift = self.sweep(pose, sx, sy, np.full_like(f, pose.yaw_rad))
+                    if shift.occupied or (d < 0 and not self.reverse_ok(shift)) or (
+                            d > 0 and (shift.unknown or shift.blind)):
+                        continue
+                for turn in turns:
+                    a = turn + math.copysign(overshoot_rad, turn)
+                    th = pose.yaw_rad + np.linspace(0.0, a, max(2, math.ceil(
+                        abs(a) / self.TURN_ROOM_STEP_RAD) + 1))
+                    c = self.sweep(pose, np.concatenate([sx, np.full_like(th, sx[-1])]),
+                                   np.concatenate([sy, np.full_like(th, sy[-1])]),
+                                   np.concatenate([np.full_like(sx, pose.yaw_rad), th]))
+                    if c.occupied == 0:
+                        return d, math.copysign(1.0, turn)
+        return None
 
     def safe(self, c: SweptCheck, v_mps: float = 0.0) -> bool:
         """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
@@ -314,11 +373,17 @@ class BodyGuard:
             return GuardResult(v_mps, omega_radps, False, False, wanted)
         probe: tuple[float, float, SweptCheck] | None = None
         side = wanted.occupied_side_m if wanted.occupied else 0.0
+        held = self._held_sign if t_s < self._held_until else 0.0
         for v, w in self.candidates(v_mps, omega_radps, side):
+            if held * w < 0.0:  # the other way than the turn held (turn_hold_s)
+                continue
             c = self.check(pose, v, w, *cur)
             if self.safe(c, v):
                 if probe is None:
                     self._probe_key = None
+                if p.turn_hold_s is not None and w * omega_radps <= 0.0 and w != 0.0:
+                    self._held_sign, self._held_until = math.copysign(1.0, w), \
+                        t_s + p.turn_hold_s
                 return GuardResult(v, w, True, False, wanted,
                                    None if probe is None else probe[2])
             if p.probe_wait and probe is None and wanted.occupied and self._passable(c, v):

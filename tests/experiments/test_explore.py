@@ -57,6 +57,12 @@ def test_spec_check():
     ExploreSpecIn(touch_guard=True, body_guard=False).check()
     with pytest.raises(InputError, match="reverse_blind"):
         ExploreSpecIn(reverse_blind=-1).check()
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(InputError, match="guard_turn_hold"):
+            ExploreSpecIn(guard_turn_hold=bad).check()
+    with pytest.raises(InputError, match="turn_room"):
+        ExploreSpecIn(turn_room=True, body_guard=False, pivot_guard=False).check()
+    ExploreSpecIn(turn_room=True, pivot_strict=True, guard_turn_hold=1.0).check()
     with pytest.raises(InputError, match="egress"):
         run_explore(ExploreSpecIn(course="figure8"), CFG)
 

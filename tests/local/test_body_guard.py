@@ -282,3 +282,110 @@ def test_without_substitutes_the_wanted_command_goes_out_or_the_body_stops():
     assert (first.v_mps, first.omega_radps) == (0.0, 0.0)  # waits for the arm
     later = unknown.filter(1.5, here, 0.0, 0.0, 0.3, 0.0, substitute=False)
     assert (later.v_mps, later.omega_radps, later.changed) == (0.3, 0.0, False)
+
+
+def _oracle_turn_clear(guard: BodyGuard, pose: Pose2, d: float, turn: float,
+                       overshoot: float = 0.25) -> bool:
+    """Brute force, cell by cell and pose by pose: no OCCUPIED cell centre lies in the grown
+    box at a pose of the shift by ``d`` (1 cm apart) or of the turn through ``turn`` (and
+    ``overshoot`` beyond it, 5° apart) at its end, and not in the box at ``pose``."""
+    g = guard.world.geometry
+    occ = guard.world.occupancy
+    jy, jx = np.nonzero(occ.logodds > occ.l_occupied)
+    cx, cy = g.cell_centre(jx, jy)
+    c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+
+    def inside(x, y, yaw):
+        dx, dy = cx - x, cy - y
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (np.abs(dx * c + dy * s) <= guard.hl) & (np.abs(-dx * s + dy * c) <= guard.hw)
+
+    poses = []
+    m = max(1, math.ceil(abs(d) / 0.01 - 1e-9))
+    for i in range(1, m + 1):
+        poses.append((pose.x_m + d * i / m * c0, pose.y_m + d * i / m * s0, pose.yaw_rad))
+    ex, ey = (poses[-1][0], poses[-1][1]) if poses else (pose.x_m, pose.y_m)
+    a = turn + math.copysign(overshoot, turn)
+    k = max(2, math.ceil(abs(a) / math.radians(5.0)) + 1)
+    for i in range(k):
+        poses.append((ex, ey, pose.yaw_rad + a * i / (k - 1)))
+    hit = np.zeros(len(cx), bool)
+    for x, y, yaw in poses:
+        hit |= inside(x, y, yaw)
+    return not (hit & ~inside(pose.x_m, pose.y_m, pose.yaw_rad)).any()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
+       st.lists(st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6)), min_size=1,
+                max_size=10))
+def test_turn_room_is_the_least_shift_with_a_clear_turn_by_brute_force(yaw, turn, points):
+    guard = _guard()
+    _free_all(guard)
+    xs, ys = np.array(points).T
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, xs, ys)
+    pose = Pose2(0.0, 0.0, yaw)
+    got = guard.turn_room(pose, turn, max_m=0.3, step_m=0.03)
+    short = math.remainder(turn, 2 * math.pi) + 0.0
+    ways = [short, short - math.copysign(2 * math.pi, short)] if short else [0.0]
+    lattice = [0.0] + [s * 0.03 * k for k in range(1, 11) for s in (-1, 1)]
+    want = next(((d, math.copysign(1.0, w)) for d in lattice for w in ways
+                 if _oracle_turn_clear(guard, pose, d, w)), None)
+    if want is None:
+        assert got is None
+    else:
+        assert got is not None and got[0] == pytest.approx(want[0]) and got[1] == want[1]
+
+
+def test_a_nose_in_a_gap_backs_out_to_turn_and_only_over_known_ground():
+    """Touched cells beside both front corners (the nose in a gap) block a turn in place
+    either way; the room to turn is found by backing out — 0.15 m for cells 0.12 m ahead of
+    the centre — and the turn is clear from there (brute force); with nothing behind the
+    body ever stood on, there is no backward shift to take."""
+    pts = np.array([[0.12, 0.185], [0.12, -0.185]])
+    pose = Pose2(0.0, 0.0, 0.0)
+    guard = _guard(GuardParams(reverse_blind_cells=3))
+    _free_all(guard)
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, pts[:, 0], pts[:, 1])
+    for w in (1.2, -1.2):
+        assert guard.check(pose, 0.0, w).occupied > 0
+    for turn in (math.pi / 2, -math.pi / 2, math.pi):
+        d, sign = guard.turn_room(pose, turn)
+        assert d == pytest.approx(-0.15)
+        assert _oracle_turn_clear(guard, pose, d, turn if sign * turn > 0 else
+                                  turn - math.copysign(2 * math.pi, turn))
+        assert not _oracle_turn_clear(guard, pose, -0.12, turn)
+    assert guard.turn_room(pose, math.pi / 2, max_m=0.1) is None
+    fresh = _guard(GuardParams(reverse_blind_cells=3))
+    fresh.world.mark_footprint(pose)
+    for _ in range(2):
+        fresh.world.add_contact_points(0.0, pts[:, 0], pts[:, 1])
+    assert fresh.turn_room(pose, math.pi / 2) is None
+
+
+@pytest.mark.parametrize("hold", [None, 1.0])
+def test_a_held_substitute_turn_does_not_swing_back_toward_the_touched_cell(hold):
+    """A touched cell beside the front-left corner refuses the wanted left turn; the guard
+    turns right instead. A little further right a left turn is safe again: without
+    ``turn_hold_s`` the guard offers it (and the body swings back: to and fro), with it the
+    right turn goes on until the wanted turn itself is safe."""
+    guard = _guard(GuardParams(turn_radps=0.6, turn_hold_s=hold))
+    _free_all(guard)
+    for _ in range(2):
+        guard.world.add_contact_points(0.0, np.array([0.2]), np.array([0.19]))
+    ws = []
+    for i, yaw_deg in enumerate((0.0, -5.0, -10.0, -15.0, -20.0)):
+        pose = Pose2(0.0, 0.0, math.radians(yaw_deg))
+        res = guard.filter(0.1 * i, pose, 0.0, 0.0, 0.0, 1.2)
+        assert _oracle_occupied(guard, pose, res.v_mps, res.omega_radps) == 0
+        ws.append(res.omega_radps)
+    assert ws[0] < 0 and ws[1] < 0 and ws[-1] == 1.2  # right first; at -20° the wanted one
+    assert _oracle_occupied(guard, Pose2(0.0, 0.0, math.radians(-10.0)), 0.0, 0.6) == 0
+    if hold is None:
+        assert ws[2] > 0  # a left turn again before the wanted one is safe
+    else:
+        assert ws[2] < 0 and ws[3] < 0
+    with pytest.raises(InputError, match="turn_hold_s"):
+        GuardParams(turn_hold_s=0.0)
