@@ -405,7 +405,10 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain),
       ``path_clearance_m`` / ``path_clearance_cost`` (the cost field's clearance band),
       ``maneuver`` (a stall first plans a body maneuver to the path ahead,
-      :mod:`tacplan.local.maneuver`, before the trail recovery).
+      :mod:`tacplan.local.maneuver`, before the trail recovery), ``turn_room`` (a turn
+      in place the guards keep refusing first shifts straight to where it is clear,
+      :meth:`Stack._turn_room`), ``pivot_strict`` (the pivot guard's turns also pass the
+      body guard's check), ``guard_turn_hold`` (the body guard's ``turn_hold_s``).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
@@ -425,8 +428,10 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     Then ``guard_turn``, ``probe_wait`` and ``lift_bans`` (the defaults now): **12/20,
     18/20, 7/20** with 3, 1, 2 body collisions; with ``maneuver`` too 13/20, 18/20, 6/20
     (not taken); a clearance band on the cost field (0.15 m, 2/m) instead: room and dog-leg
-    seeds 0–9 5/10 and 1/10 against 6/10 and 3/10 (``docs/explore.md`` has the tables and
-    what the failures are)."""
+    seeds 0–9 5/10 and 1/10 against 6/10 and 3/10; ``turn_room``: 14/20, 16/20, 9/20 (39
+    of 60 against 37, within the seed-block noise), with ``pivot_strict`` or
+    ``guard_turn_hold`` worse on the dog-leg (``docs/explore.md`` has the tables and what
+    the failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered

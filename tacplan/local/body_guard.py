@@ -291,9 +291,9 @@ class BodyGuard:
                     a = turn + math.copysign(overshoot_rad, turn)
                     th = pose.yaw_rad + np.linspace(0.0, a, max(2, math.ceil(
                         abs(a) / self.TURN_ROOM_STEP_RAD) + 1))
-                    c = self.sweep(pose, np.concatenate([sx, np.full_like(th, sx[-1])]),
-                                   np.concatenate([sy, np.full_like(th, sy[-1])]),
-                                   np.concatenate([np.full_like(sx, pose.yaw_rad), th]))
+                    # the shift itself sweeps no touched cell: the turn's poses decide
+                    c = self.sweep(pose, np.full_like(th, sx[-1]), np.full_like(th, sy[-1]),
+                                   th)
                     if c.occupied == 0:
                         return d, math.copysign(1.0, turn)
         return None
