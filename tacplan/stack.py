@@ -26,7 +26,7 @@ import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -398,6 +398,18 @@ def sample_risk(world: WorldModel, points: np.ndarray, ds_m: float, length_m: fl
     return risk
 
 
+class _Shift(NamedTuple):
+    """A shift of :meth:`Stack._turn_room` under way: from ``(x0, y0, yaw0)`` by ``d_m``
+    along the body axis, at most until ``until_s``, then the turn in direction ``sign``."""
+
+    x0: float
+    y0: float
+    yaw0: float
+    d_m: float
+    until_s: float
+    sign: float
+
+
 class Stack:
     """The tactile stack for one run: world model, local policy, path guide, and — when
     layered — the global layer and the speed gate."""
@@ -420,7 +432,7 @@ class Stack:
         # the pivot guard's turn is also blocked where the body guard's check meets a
         # touched cell (else it holds a turn the body guard then refuses: to-and-fro)
         self.pivot_strict = pivot_strict
-        self._shift: tuple[float, float, float, float, float, float] | None = None
+        self._shift: _Shift | None = None
         self._shift_after = -math.inf
         self._jammed = 0.0  # this tick's turn rate the pivot guard found blocked both ways
         self._refused_since: float | None = None
@@ -565,7 +577,9 @@ class Stack:
             shifting = False
             if self.turn_room:
                 if recovering:
-                    self._shift, self._refused_since = None, None
+                    self._refused_since = None
+                    if self._shift is not None:  # the recovery drives; search again after
+                        self._end_shift(-math.inf, "cancelled")
                 else:
                     command, shifting = self._turn_room(state, command, decision)
                     if shifting:
@@ -761,15 +775,14 @@ class Stack:
         ``SHIFT_GAP_S`` apart. Returns the command and whether it is a shift."""
         t = state.t_s
         pose = state.odom
-        if self._shift is not None:
-            x0, y0, yaw0, d, until, sign = self._shift
-            done = (pose.x_m - x0) * math.cos(yaw0) + (pose.y_m - y0) * math.sin(yaw0)
-            if abs(done) < abs(d) - 0.005 and t < until:
-                return Command(math.copysign(self.SHIFT_V_MPS, d), 0.0, command.tentacle), True
-            self._shift = None
-            self.shifts["done" if t < until else "cancelled"] += 1
-            self._shift_after = t + self.SHIFT_GAP_S
-            self._pivot_sign, self._pivot_t_s = sign, t  # turn the way found clear
+        sh = self._shift
+        if sh is not None:
+            done = (pose.x_m - sh.x0) * math.cos(sh.yaw0) + (pose.y_m - sh.y0) * math.sin(sh.yaw0)
+            if abs(done) < abs(sh.d_m) - 0.005 and t < sh.until_s:
+                return Command(math.copysign(self.SHIFT_V_MPS, sh.d_m), 0.0,
+                               command.tentacle), True
+            self._end_shift(t, "done" if t < sh.until_s else "cancelled")
+            self._pivot_sign, self._pivot_t_s = sh.sign, t  # turn the way found clear
             return command, False
         refused = self._refused_since is not None and t - self._refused_since >= \
             self.SHIFT_REFUSED_S
@@ -793,9 +806,16 @@ class Stack:
             self.shifts["in_place"] += 1
             return Command(0.0, sign * w, command.tentacle), False
         self.shifts["started"] += 1
-        self._shift = (pose.x_m, pose.y_m, pose.yaw_rad, d, t + abs(d) / self.SHIFT_V_MPS +
-                       self.SHIFT_SLACK_S, sign)
+        self._shift = _Shift(pose.x_m, pose.y_m, pose.yaw_rad, d,
+                             t + abs(d) / self.SHIFT_V_MPS + self.SHIFT_SLACK_S, sign)
         return Command(math.copysign(self.SHIFT_V_MPS, d), 0.0, command.tentacle), True
+
+    def _end_shift(self, t_s: float, outcome: str) -> None:
+        """The shift under way ends at ``t_s`` (``outcome``: "done" or "cancelled",
+        counted); the next search waits ``SHIFT_GAP_S``."""
+        self._shift = None
+        self.shifts[outcome] += 1
+        self._shift_after = t_s + self.SHIFT_GAP_S
 
     def _watch_refusal(self, t_s: float, command: Command, res: GuardResult,
                        shifting: bool) -> None:
@@ -803,9 +823,7 @@ class Stack:
         :meth:`_turn_room`); a shift it stops on a touched cell is cancelled."""
         if shifting:
             if res.changed and res.wanted.occupied and self._shift is not None:
-                self._shift = None
-                self.shifts["cancelled"] += 1
-                self._shift_after = t_s + self.SHIFT_GAP_S
+                self._end_shift(t_s, "cancelled")
             return
         if self._turns_in_place(command) and res.changed and res.wanted.occupied:
             if self._refused_since is None:
