@@ -271,8 +271,9 @@ class BodyGuard:
         way first, ``overshoot_rad`` beyond it) sweeps no OCCUPIED cell, a backward shift
         passes :meth:`reverse_ok` and a forward one sweeps no UNKNOWN cell (the shift
         ignores the rays' free distance: it goes only over ground known to be free); None
-        when there is none. ``d = 0`` (no shift) is
-        tried first. Poses every 1 cm and 5° (``TURN_ROOM_STEP_*``)."""
+        when there is none. ``d = 0`` (no shift) is tried first. Poses every 1 cm and 5°
+        (``TURN_ROOM_STEP_*``); as in :meth:`check`, cells inside the grown box where the
+        body stands now do not count."""
         short = math.remainder(turn_rad, 2 * math.pi) + 0.0  # no -0.0
         turns = [short, short - math.copysign(2 * math.pi, short)] if short else [0.0]
         c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
