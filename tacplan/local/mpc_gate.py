@@ -109,7 +109,15 @@ SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
     "qpoases": {"printLevel": "none"},
 }
 
-_FEAS_TOL = 1e-6  # accepted constraint violation of a returned solution (scaled units)
+#: Accepted constraint violation of a returned solution (scaled units: β ∈ [0, 1]). DAQP's
+#: optimal answers were seen to violate the rows by 1.7–2.1e-6 (2 ticks in ~300 explore
+#: trials; its feasibility tolerance, not a wrong active set), which at 1e-6 here failed the
+#: gate closed for a tick and cold-started it. 1e-5 of β is at most v_max·√1e-5 ≈ 1 mm/s of
+#: planned speed (from standstill; the command's node-0 bound is applied exactly anyway),
+#: and still rejects the wrong answers this check is for (tests/local/test_mpc_gate.py: a
+#: violation of 1e-3 fails closed).
+_FEAS_TOL = 1e-5
+_SLACK_TOL = 1e-6  # a risk slack above this is reported as used
 _W0 = 1.0  # progress weight of node 0, per horizon step (node 0 weighs as much as the rest)
 
 
@@ -464,7 +472,7 @@ class MpcSpeedGate:
         if self._in_fault:
             log.info("mpc gate: solving again after a fault")
             self._in_fault = False
-        reason = "risk slack used" if slack > _FEAS_TOL else ""
+        reason = "risk slack used" if slack > _SLACK_TOL else ""
         return GateResult(SpeedLimit(v0, "gate:mpc", reason), profile, self.s_m, slack,
                           solve_s, "optimal")
 

@@ -305,6 +305,28 @@ def test_solver_exception_and_nan_solution_fail_closed(monkeypatch):
     assert res.status == "fault" and res.fault.kind == "infeasible" and res.v_mps == 0.0
 
 
+@pytest.mark.parametrize("eps,ok", [(2.1e-6, True), (1e-3, False)])
+def test_a_solution_within_the_solver_tolerance_is_accepted(monkeypatch, eps, ok):
+    """The tentacle bound at node 0 is active with nothing confirmed ahead (β₀ ≤ 0): a
+    solution above it by 2.1e-6 — as DAQP returned on 2 ticks of ~300 explore trials — is
+    accepted (the command still obeys the bound exactly); by 1e-3 it fails closed."""
+    g = gate(20, 0.1)
+    real = g._trigger
+
+    def perturbed():
+        real()
+        g._x[0] += eps
+
+    monkeypatch.setattr(g, "_trigger", perturbed)
+    inp = GateInputs(0.2, 0.0, 0.0, np.zeros(20), 0.02)
+    res = g.limit(inp)
+    assert g.violation(g._x, g._p) == pytest.approx(eps, rel=1e-3)
+    if ok:
+        assert res.status == "optimal" and res.v_mps == 0.0
+    else:
+        assert res.status == "fault" and res.fault.kind == "infeasible" and res.v_mps == 0.0
+
+
 def test_warm_start_does_not_change_the_optimum():
     rng = np.random.default_rng(11)
     warm = gate(20, 0.1)
