@@ -733,11 +733,7 @@ class Stack:
         for sg in (sign, -sign):
             if sg in self._pivot_blocked:
                 continue
-            c = pivot.check(state.odom, command.v_mps, sg * w, state.v_mps, state.omega_radps)
-            if c.occupied == 0 and not (self.pivot_strict and self.guard is not None and
-                                        self.guard.check(state.odom, command.v_mps, sg * w,
-                                                         state.v_mps,
-                                                         state.omega_radps).occupied):
+            if self._pivot_clear(state, command.v_mps, sg * w):
                 self._pivot_sign = sg
                 return Command(command.v_mps, sg * w, command.tentacle)
             self._pivot_blocked.add(sg)
@@ -779,8 +775,7 @@ class Stack:
         if sh is not None:
             done = (pose.x_m - sh.x0) * math.cos(sh.yaw0) + (pose.y_m - sh.y0) * math.sin(sh.yaw0)
             if abs(done) < abs(sh.d_m) - 0.005 and t < sh.until_s:
-                return Command(math.copysign(self.SHIFT_V_MPS, sh.d_m), 0.0,
-                               command.tentacle), True
+                return self._shift_command(sh.d_m, command), True
             self._end_shift(t, "done" if t < sh.until_s else "cancelled")
             self._pivot_sign, self._pivot_t_s = sh.sign, t  # turn the way found clear
             return command, False
@@ -808,7 +803,12 @@ class Stack:
         self.shifts["started"] += 1
         self._shift = _Shift(pose.x_m, pose.y_m, pose.yaw_rad, d,
                              t + abs(d) / self.SHIFT_V_MPS + self.SHIFT_SLACK_S, sign)
-        return Command(math.copysign(self.SHIFT_V_MPS, d), 0.0, command.tentacle), True
+        return self._shift_command(d, command), True
+
+    def _shift_command(self, d_m: float, command: Command) -> Command:
+        """Straight along the body axis toward a shift of ``d_m`` (the tentacle as in
+        ``command``)."""
+        return Command(math.copysign(self.SHIFT_V_MPS, d_m), 0.0, command.tentacle)
 
     def _end_shift(self, t_s: float, outcome: str) -> None:
         """The shift under way ends at ``t_s`` (``outcome``: "done" or "cancelled",
@@ -830,6 +830,15 @@ class Stack:
                 self._refused_since = t_s
         else:
             self._refused_since = None
+
+    def _pivot_clear(self, state: RobotState, v_mps: float, omega_radps: float) -> bool:
+        """The pivot guard's check of a turn meets no touched cell (with ``pivot_strict``,
+        nor does the body guard's)."""
+        guards = [self.pivot]
+        if self.pivot_strict and self.guard is not None:
+            guards.append(self.guard)
+        return all(g.check(state.odom, v_mps, omega_radps, state.v_mps,
+                           state.omega_radps).occupied == 0 for g in guards if g is not None)
 
     @classmethod
     def _turns_in_place(cls, command: Command) -> bool:
