@@ -11,10 +11,10 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--config FILE] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
-[--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--wall-close M]
-[--switch R] [--png DIR] [--json FILE]`` (the options of :class:`ExploreSpecIn` and
-:class:`FrontierParams` of those names; unset: the explore defaults; measurements in
-``build_explore_stack``'s doc)
+[--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
+[--min-distance M] [--wall-close M] [--switch R] [--png DIR] [--json FILE]`` (the options
+of :class:`ExploreSpecIn` and :class:`FrontierParams` of those names; unset: the explore
+defaults; measurements in ``build_explore_stack``'s doc)
 (one process; ≈ 10–40 s of wall time per trial on a loaded machine). ``--png`` draws
 every trial's trajectory (``tacplan.plot.draw_trial``).
 """
@@ -72,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wall-close", type=float, default=None,
                     help="frontier wall_close_m (0: plain gain; default FrontierParams')")
     ap.add_argument("--clearance", type=float, default=None, help="frontier clearance_m")
+    ap.add_argument("--min-distance", type=float, default=None, metavar="M",
+                    help="frontier min_distance_m (nearer targets are skipped)")
+    ap.add_argument("--tight", type=float, default=None, metavar="S",
+                    help="frontier tight_score (gap frontiers without clearance, score x S)")
     ap.add_argument("--path-clearance", type=float, default=None, metavar="M",
                     help="cost field clearance band (ExploreSpecIn.path_clearance_m)")
     ap.add_argument("--path-clearance-cost", type=float, default=None, metavar="C",
@@ -124,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
             fp = EXPLORE_FRONTIERS
             for key, val in (("turn_m_per_rad", args.turn), ("outward_per_m", args.outward),
                              ("clearance_m", args.clearance),
+                             ("tight_score", args.tight),
+                             ("min_distance_m", args.min_distance),
                              ("wall_close_m", args.wall_close)):
                 if val is not None:
                     fp = replace(fp, **{key: val})

@@ -12,6 +12,11 @@ a tile). Clusters of fewer than ``min_cells`` cells are noise and dropped.
 **Target.** Of a cluster's cells that the robot can reach and that keep ``clearance_m``
 from every OCCUPIED cell (centre to centre: room for the body to turn there), the one
 nearest the cluster's centroid (the middle of the frontier segment, not its near end).
+A cluster with no such cell is no target — unless ``tight_score > 0``: its target is then
+its reachable cell farthest from every OCCUPIED cell (the middle of the gap it lies in;
+ties: nearest the centroid), and its score is multiplied by ``tight_score``. Without it a
+frontier in a gap narrower than ``2·clearance_m`` (the way on, past rubble) loses to any
+roomy frontier, however far back.
 
 **Distance.** ``d(x)`` is the cost-weighted shortest path length (m) from the robot's cell to
 ``x`` on the cost field's 8-connected lattice (:mod:`tacplan.planners.costs`: edge
@@ -69,7 +74,7 @@ class FrontierParams:
 
     ``reach_m`` > 0 the gain radius; ``tile_m`` > 0 the cluster split size; ``min_cells`` ≥ 1;
     ``min_distance_m`` ≥ 0; ``d0_m`` > 0; ``clearance_m`` ≥ 0 (the body's half diagonal is
-    0.265 m). Raises InputError naming a bad value."""
+    0.265 m); ``tight_score`` in [0, 1]. Raises InputError naming a bad value."""
 
     reach_m: float = 0.35
     tile_m: float = 0.5
@@ -84,6 +89,12 @@ class FrontierParams:
     # maze-deadend 4/5 -> 0/5 (the maze's wall ends are then met at speed): off by default
     wall_close_m: float = 0.0
     min_gain_m2: float = 0.005
+    tight_score: float = 0.0
+
+    @property
+    def tight(self) -> bool:
+        """Whether clusters without a clear cell are targets too (``tight_score > 0``)."""
+        return self.tight_score > 0 and self.clearance_m > 0
 
     def __post_init__(self) -> None:
         for name, ok in (("reach_m", self.reach_m > 0), ("tile_m", self.tile_m > 0),
@@ -93,7 +104,8 @@ class FrontierParams:
                          ("turn_m_per_rad", self.turn_m_per_rad >= 0),
                          ("outward_per_m", self.outward_per_m >= 0),
                          ("wall_close_m", self.wall_close_m >= 0),
-                         ("min_gain_m2", self.min_gain_m2 >= 0)):
+                         ("min_gain_m2", self.min_gain_m2 >= 0),
+                         ("tight_score", 0 <= self.tight_score <= 1)):
             v = getattr(self, name)
             if not (math.isfinite(v) and ok):
                 raise InputError(f"frontier {name} = {v!r}: out of range")
@@ -249,6 +261,17 @@ def reachable_gain(state: np.ndarray, geometry: GridGeometry, ix: np.ndarray,
     return out * res ** 2
 
 
+def _first_per_cluster(lab: np.ndarray, key: np.ndarray,
+                       tie: np.ndarray | None = None) -> np.ndarray:
+    """Per cluster label, the index of the cell with the least finite ``key`` (ties: least
+    ``tie``, then first); clusters whose keys are all inf have none."""
+    order = np.lexsort((key, lab)) if tie is None else np.lexsort((tie, key, lab))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = lab[order][1:] != lab[order][:-1]
+    pick = order[first]
+    return pick[np.isfinite(key[pick])]
+
+
 def score(distance_m: np.ndarray | float, gain_m2: np.ndarray | float, d0_m: float):
     """The frontier utility ``U = G / (d0 + d)`` (m² per m; 0 where unreachable)."""
     d = np.asarray(distance_m, dtype=np.float64)
@@ -281,17 +304,24 @@ def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, f
     cx = np.bincount(lab, weights=ix, minlength=k) / np.maximum(sizes, 1)
     cy = np.bincount(lab, weights=iy, minlength=k) / np.maximum(sizes, 1)
     usable = np.isfinite(dist) & (dist >= params.min_distance_m)
+    reachable = usable
     occupied = np.asarray(state) == OCCUPIED
+    clear = None
     if params.clearance_m > 0 and occupied.any():
-        clear = ndimage.distance_transform_edt(~occupied) * g.resolution_m
-        usable &= clear[iy, ix] >= params.clearance_m
+        clear = ndimage.distance_transform_edt(~occupied)[iy, ix] * g.resolution_m
+        usable = usable & (clear >= params.clearance_m)
     # per cluster: the usable cell nearest the centroid
-    off = np.where(usable, (ix - cx[lab]) ** 2 + (iy - cy[lab]) ** 2, np.inf)
-    order = np.lexsort((off, lab))
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = lab[order][1:] != lab[order][:-1]
-    pick = order[first]
-    pick = pick[np.isfinite(off[pick]) & (sizes[lab[pick]] >= params.min_cells)]
+    off = (ix - cx[lab]) ** 2 + (iy - cy[lab]) ** 2
+    pick = _first_per_cluster(lab, np.where(usable, off, np.inf))
+    factor = np.ones(k)
+    if params.tight and clear is not None:
+        # clusters with no clear cell: their most-clear reachable cell, the score scaled
+        got = np.zeros(k, dtype=bool)
+        got[lab[pick]] = True
+        alt = _first_per_cluster(lab, np.where(reachable & ~got[lab], -clear, np.inf), off)
+        pick = np.concatenate([pick, alt])
+        factor[lab[alt]] = params.tight_score
+    pick = pick[sizes[lab[pick]] >= params.min_cells]
     if pick.size == 0:
         return []
     tx, ty = ix[pick], iy[pick]
@@ -310,7 +340,7 @@ def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, f
         turn = np.abs((np.arctan2(wy - start_xy[1], wx - start_xy[0]) - heading_rad + math.pi)
                       % (2 * math.pi) - math.pi)
         d_turn = d_turn + params.turn_m_per_rad * turn
-    u = score(d_turn, gain, params.d0_m)
+    u = score(d_turn, gain, params.d0_m) * factor[lab[pick]]
     if origin_xy is not None and params.outward_per_m > 0:
         u = u * (1.0 + params.outward_per_m * np.hypot(wx - origin_xy[0], wy - origin_xy[1]))
     out = [Frontier(int(sizes[lab[p]]), int(x), int(y), float(px), float(py), float(dd),

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -278,3 +279,83 @@ def test_a_frontier_behind_a_touched_wall_is_never_chosen():
     # the plain gain (wall_close_m = 0) counts the ground behind the wall: the test can fail
     plain = find_frontiers(st, field, here, FrontierParams(clearance_m=0.0, wall_close_m=0.0))
     assert any(f.x_m < 0.85 for f in plain)
+
+
+def gap_beyond_room():
+    """A 1 x 1 m known room, and east of it a corridor 0.35 m wide (walls touched at
+    y = 0.325 and 0.725) known to x = 1.5 m: its open end is a frontier in a gap with no
+    cell 0.25 m clear of the walls (the most clear, the middle row, is 0.2 m from both)."""
+    g = GridGeometry(0.05, 0.0, 0.0, 60, 40)
+    st = np.full(g.shape, UNKNOWN, dtype=np.int8)
+    st[0:20, 0:20] = FREE
+    st[7:14, 20:30] = FREE
+    st[6, 20:30] = OCCUPIED
+    st[14, 20:30] = OCCUPIED
+    return g, st
+
+
+def test_tight_frontier_is_a_target_at_the_middle_of_its_gap():
+    g, st = gap_beyond_room()
+    field = CostField(g, st, params=CostParams(inflation_m=0.1, unknown_policy="cost",
+                                               unknown_cost=2.0))
+    here = (0.5, 0.5)
+    plain = find_frontiers(st, field, here, FrontierParams(tile_m=1.0))
+    assert plain and all(f.x_m < 1.2 for f in plain)  # the corridor's end is no target
+    for s in (1.0, 0.5):
+        tight = find_frontiers(st, field, here, FrontierParams(tile_m=1.0, tight_score=s))
+        extra = [f for f in tight if f.x_m > 1.2]
+        assert len(extra) == 1
+        f = extra[0]
+        assert (f.ix, f.iy) == (29, 10)  # the open end, the middle row of the gap
+        assert f.score == pytest.approx(s * f.gain_m2 / (0.5 + f.distance_m))
+        # every clear target is kept as it was
+        key = lambda fs: sorted((f.ix, f.iy, f.score) for f in fs)  # noqa: E731
+        assert key([f for f in tight if f.x_m <= 1.2]) == key(plain)
+    with pytest.raises(InputError, match="tight_score"):
+        FrontierParams(tight_score=1.5)
+
+
+def test_tight_targets_match_brute_force_on_random_maps():
+    """Every cluster without a clear cell gets as its target its reachable cell farthest
+    from a touched cell (ties: nearest the centroid), checked cell by cell."""
+    rng = np.random.default_rng(7)
+    c = 0.12
+    n_tight = 0
+    for _ in range(25):
+        g = GridGeometry(0.05, 0.0, 0.0, 24, 18)
+        st = random_state(rng, 18, 24)
+        here = (0.6, 0.45)
+        st[9, 12] = FREE
+        field = CostField(g, st, params=CostParams(inflation_m=0.0))
+        base = FrontierParams(clearance_m=c, min_cells=1, min_gain_m2=0.0, tile_m=0.3)
+        plain = find_frontiers(st, field, here, base)
+        tight = find_frontiers(st, field, here, replace(base, tight_score=0.5))
+        labels, k = frontier_clusters(frontier_mask(st), g, base.tile_m)
+        d = distance_field(field, here, window=known_window(st, g, here, 0.35 + 0.1))
+        occ = np.argwhere(st == OCCUPIED)
+        by_cluster = {}
+        for f in tight:
+            by_cluster[labels[f.iy, f.ix]] = f
+        got_plain = {(f.ix, f.iy, f.score) for f in plain}
+        for lab in range(1, k + 1):
+            cells = np.argwhere(labels == lab)  # (iy, ix)
+            cy, cx = cells.mean(axis=0)
+            ok = [(iy, ix) for iy, ix in cells
+                  if math.isfinite(d[iy, ix]) and d[iy, ix] >= base.min_distance_m]
+            if not ok:
+                assert lab not in by_cluster
+                continue
+            clear = {(iy, ix): (min(math.hypot(iy - oy, ix - ox) for oy, ox in occ) * 0.05
+                                if len(occ) else math.inf) for iy, ix in ok}
+            f = by_cluster[lab]
+            if max(clear.values()) >= c:
+                assert (f.ix, f.iy, f.score) in got_plain
+                continue
+            n_tight += 1
+            best = max(clear.values())
+            cand = [(iy, ix) for (iy, ix), v in clear.items() if v == pytest.approx(best)]
+            assert (f.iy, f.ix) in cand
+            off = [(iy - cy) ** 2 + (ix - cx) ** 2 for iy, ix in cand]
+            assert (f.iy - cy) ** 2 + (f.ix - cx) ** 2 == pytest.approx(min(off))
+            assert f.score == pytest.approx(0.5 * f.gain_m2 / (0.5 + f.distance_m))
+    assert n_tight >= 100  # the maps have tight clusters to check
