@@ -12,11 +12,16 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--config FILE] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
-[--min-distance M] [--wall-close M] [--switch R] [--png DIR] [--json FILE]`` (the options
-of :class:`ExploreSpecIn` and :class:`FrontierParams` of those names; unset: the explore
-defaults; measurements in ``build_explore_stack``'s doc)
-(one process; ≈ 10–40 s of wall time per trial on a loaded machine). ``--png`` draws
-every trial's trajectory (``tacplan.plot.draw_trial``).
+[--min-distance M] [--wall-close M] [--switch R] [--png DIR] [--json FILE] [--workers N]
+[--against ROWS.json]`` (the options of :class:`ExploreSpecIn` and :class:`FrontierParams`
+of those names; unset: the explore defaults; measurements in ``build_explore_stack``'s doc).
+≈ 10–40 s of wall time per trial; ``--workers 2`` runs two at a time (the rows are the
+same: every trial is seeded). ``--png`` draws every trial's trajectory
+(``tacplan.plot.draw_trial``). ``--against`` pairs this run with another's ``--json`` rows
+by course and seed: per course the successes of each, the seeds only one got out on, the
+exact McNemar p of the paired successes (:func:`tacplan.experiments.compare.mcnemar_exact`)
+and the medians over the seeds both got out on — an option that moves 2 of 20 seeds is
+within what the seeds swing unless p says otherwise.
 """
 
 from __future__ import annotations
@@ -27,10 +32,13 @@ import statistics
 import sys
 import time
 from collections import Counter, deque
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
-from tacplan.config import load_config
+from tacplan.atomic import atomic_open
+from tacplan.config import Config, load_config
+from tacplan.experiments.compare import mcnemar_exact
 from tacplan.experiments.explore import EXPLORE_FRONTIERS, ExploreSpecIn, run_explore
 
 COURSES = ("room-clutter", "maze-deadend", "dogleg-rubble")
@@ -55,6 +63,70 @@ def _or_off(kind):
     def parse(text: str):
         return OFF if text == "off" else kind(text)
     return parse
+
+
+def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
+    """The explore spec of one trial: the defaults with the options given."""
+    fp = EXPLORE_FRONTIERS
+    for key, val in (("turn_m_per_rad", args.turn), ("outward_per_m", args.outward),
+                     ("clearance_m", args.clearance),
+                     ("tight_score", args.tight),
+                     ("min_distance_m", args.min_distance),
+                     ("wall_close_m", args.wall_close)):
+        if val is not None:
+            fp = replace(fp, **{key: val})
+    opts = {k: v for k, v in (("body_guard", args.guard), ("pivot_guard", args.pivot),
+                              ("commit", args.commit), ("sense_lean", args.lean),
+                              ("lift_bans", args.lift_bans),
+                              ("maneuver", args.maneuver),
+                              ("turn_room", args.turn_room),
+                              ("pivot_strict", args.pivot_strict),
+                              ("guard_turn_hold", args.guard_turn_hold),
+                              ("guard_turn", args.guard_turn),
+                              ("probe_wait", args.probe_wait),
+                              ("touch_guard", args.touch_guard),
+                              ("recovery", args.recovery),
+                              ("blind_cells", args.blind),
+                              ("grow_m", args.grow),
+                              ("reverse_blind", args.reverse_blind),
+                              ("guard_recovery", args.guard_recovery),
+                              ("recovery_give_up_s", args.give_up),
+                              ("inflation_m", args.inflation),
+                              ("path_clearance_m", args.path_clearance),
+                              ("path_clearance_cost", args.path_clearance_cost),
+                              ("switch_ratio", args.switch)) if v is not None}
+    opts = {k: None if v is OFF else v for k, v in opts.items()}
+    if args.mid_arm is not None:
+        opts["mid_arm"] = tuple(args.mid_arm)
+    if args.no_mid_arm:
+        opts["mid_arm"] = None
+    return ExploreSpecIn(course=course, policy=args.policy, seed=seed, frontiers=fp, **opts)
+
+
+def _trial(job: tuple[ExploreSpecIn, Path | None], cfg: Config) -> dict:
+    """Run one trial (in this process or a pool's) and return its row; with a PNG
+    directory, draw it there."""
+    spec, png = job
+    t0 = time.perf_counter()
+    last: deque[str] = deque(maxlen=42)  # the binding limits of the last 0.5 s
+
+    def on_tick(r) -> None:
+        if r.limit is not None:
+            last.append(f"{r.limit.source}" + ("-rev" if r.command.v_mps < 0 else ""))
+
+    res = run_explore(spec, cfg, on_tick=on_tick)
+    m = res.metrics
+    if png is not None:
+        from tacplan.plot import draw_trial
+        png.mkdir(parents=True, exist_ok=True)
+        draw_trial(res, png / f"{spec.course}-s{spec.seed}.png")
+    return {"course": spec.course, "seed": spec.seed, "end": res.end, "success": m.success,
+            "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,
+            "explored_area_m2": m.explored_area_m2,
+            "contacts_per_m": m.base.contacts_per_m, "distance_m": m.base.distance_m,
+            "sim_s": res.sim_time_s, "end_xy": [float(v) for v in res.true_xy[-1, 1:]],
+            "wall_s": time.perf_counter() - t0,
+            "last_limit": Counter(last).most_common(1)[0][0] if last else None}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,72 +189,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-mid-arm", action="store_true", help="ExploreSpecIn.mid_arm = None")
     ap.add_argument("--png", type=Path, default=None, help="draw each trial into this dir")
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="trials in parallel on a process pool (1: in this process)")
+    ap.add_argument("--against", type=Path, default=None, metavar="ROWS.json",
+                    help="another run's --json rows: paired by course and seed, exact McNemar")
     ap.add_argument("--config", type=Path, default=None,
                     help="a config file over the defaults (e.g. [sim.odometry] to change drift)")
     args = ap.parse_args(argv)
     cfg = load_config(args.config)
+    specs = [(_spec(args, course, seed), args.png) for course in args.course
+             for seed in range(args.first_seed, args.first_seed + args.seeds)]
     rows: list[dict] = []
-    for course in args.course:
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            t0 = time.perf_counter()
-            fp = EXPLORE_FRONTIERS
-            for key, val in (("turn_m_per_rad", args.turn), ("outward_per_m", args.outward),
-                             ("clearance_m", args.clearance),
-                             ("tight_score", args.tight),
-                             ("min_distance_m", args.min_distance),
-                             ("wall_close_m", args.wall_close)):
-                if val is not None:
-                    fp = replace(fp, **{key: val})
-            opts = {k: v for k, v in (("body_guard", args.guard), ("pivot_guard", args.pivot),
-                                      ("commit", args.commit), ("sense_lean", args.lean),
-                                      ("lift_bans", args.lift_bans),
-                                      ("maneuver", args.maneuver),
-                                      ("turn_room", args.turn_room),
-                                      ("pivot_strict", args.pivot_strict),
-                                      ("guard_turn_hold", args.guard_turn_hold),
-                                      ("guard_turn", args.guard_turn),
-                                      ("probe_wait", args.probe_wait),
-                                      ("touch_guard", args.touch_guard),
-                                      ("recovery", args.recovery),
-                                      ("blind_cells", args.blind),
-                                      ("grow_m", args.grow),
-                                      ("reverse_blind", args.reverse_blind),
-                                      ("guard_recovery", args.guard_recovery),
-                                      ("recovery_give_up_s", args.give_up),
-                                      ("inflation_m", args.inflation),
-                                      ("path_clearance_m", args.path_clearance),
-                                      ("path_clearance_cost", args.path_clearance_cost),
-                                      ("switch_ratio", args.switch)) if v is not None}
-            opts = {k: None if v is OFF else v for k, v in opts.items()}
-            if args.mid_arm is not None:
-                opts["mid_arm"] = tuple(args.mid_arm)
-            if args.no_mid_arm:
-                opts["mid_arm"] = None
-            last: deque[str] = deque(maxlen=42)  # the binding limits of the last 0.5 s
-
-            def on_tick(r, last=last) -> None:
-                if r.limit is not None:
-                    last.append(f"{r.limit.source}" + ("-rev" if r.command.v_mps < 0 else ""))
-
-            res = run_explore(ExploreSpecIn(course=course, policy=args.policy, seed=seed,
-                                            frontiers=fp, **opts), cfg, on_tick=on_tick)
-            m = res.metrics
-            row = {"course": course, "seed": seed, "end": res.end, "success": m.success,
-                   "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,
-                   "explored_area_m2": m.explored_area_m2,
-                   "contacts_per_m": m.base.contacts_per_m, "distance_m": m.base.distance_m,
-                   "sim_s": res.sim_time_s, "end_xy": [float(v) for v in res.true_xy[-1, 1:]],
-                   "wall_s": time.perf_counter() - t0,
-                   "last_limit": Counter(last).most_common(1)[0][0] if last else None}
+    pool = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
+    try:
+        results = pool.map(_trial, specs, [cfg] * len(specs)) if pool is not None else \
+            (_trial(spec, cfg) for spec in specs)
+        for row in results:  # in seed order, as each finishes
             rows.append(row)
-            print(f"{course:<14} seed {seed:>2}: {res.end:<15} t {res.sim_time_s:6.1f} s  "
-                  f"ratio {_fmt(m.path_ratio)}  at ({row['end_xy'][0]:.2f}, "
-                  f"{row['end_xy'][1]:.2f})  wall {row['wall_s']:.0f} s  last {row['last_limit']}",
-                  flush=True)
-            if args.png is not None:
-                from tacplan.plot import draw_trial
-                args.png.mkdir(parents=True, exist_ok=True)
-                draw_trial(res, args.png / f"{course}-s{seed}.png")
+            print(f"{row['course']:<14} seed {row['seed']:>2}: {row['end']:<15} "
+                  f"t {row['sim_s']:6.1f} s  ratio {_fmt(row['path_ratio'])}  at "
+                  f"({row['end_xy'][0]:.2f}, {row['end_xy'][1]:.2f})  wall "
+                  f"{row['wall_s']:.0f} s  last {row['last_limit']}", flush=True)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     print()
     print(f"{'course':<14} {'success':>8} {'ends':<44} {'t_egress':>8} {'ratio':>6} "
           f"{'area m2':>7} {'cont/m':>6}")
@@ -197,8 +227,54 @@ def main(argv: list[str] | None = None) -> int:
               f"{_fmt(_med([r['explored_area_m2'] for r in rs])):>7} "
               f"{_fmt(_med([r['contacts_per_m'] for r in rs])):>6}")
     if args.json is not None:
-        args.json.write_text(json.dumps(rows, indent=1))
+        with atomic_open(args.json, "w") as fh:
+            fh.write(json.dumps(rows, indent=1))
+    if args.against is not None:
+        print()
+        print(paired_table(_load_rows(args.against), rows))
     return 0
+
+
+def _load_rows(path: Path) -> list[dict]:
+    """The rows of a previous ``--json`` (a clear error naming the file when they are not)."""
+    try:
+        rows = json.loads(path.read_text())
+        if not (isinstance(rows, list) and all({"course", "seed", "success"} <= set(r)
+                                               for r in rows)):
+            raise ValueError("not a list of rows with course, seed and success")
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"--against {path}: {exc}") from None
+    return rows
+
+
+def paired_table(a_rows: list[dict], b_rows: list[dict]) -> str:
+    """Per course, the trials of B (this run) against A (``--against``) on the seeds both
+    ran: successes, the seeds only one got out on, the exact McNemar p of the paired
+    successes, and the median time to egress and path ratio over the seeds both got out on
+    (A then B)."""
+    a = {(r["course"], r["seed"]): r for r in a_rows}
+    out = [f"{'course':<14} {'pairs':>5} {'A':>3} {'B':>3} {'McNemar p':>9}  "
+           f"{'t_egress A/B':>13} {'ratio A/B':>11}  seeds only A | only B"]
+    for course in dict.fromkeys(r["course"] for r in b_rows):
+        pairs = [(a[course, r["seed"]], r) for r in b_rows
+                 if r["course"] == course and (course, r["seed"]) in a]
+        if not pairs:
+            out.append(f"{course:<14} no seed in common")
+            continue
+        mc = mcnemar_exact([x["success"] for x, _ in pairs], [y["success"] for _, y in pairs])
+        both = [(x, y) for x, y in pairs if x["success"] and y["success"]]
+
+        def med(key: str, i: int, both=both) -> str:
+            return _fmt(_med([p[i][key] for p in both]), ".1f" if key[0] == "t" else ".2f")
+
+        only = " ".join(str(x["seed"]) for x, y in pairs if x["success"] and not y["success"])
+        gained = " ".join(str(y["seed"]) for x, y in pairs if y["success"] and not x["success"])
+        out.append(f"{course:<14} {len(pairs):>5} {sum(x['success'] for x, _ in pairs):>3} "
+                   f"{sum(y['success'] for _, y in pairs):>3} {mc.p:>9.3f}  "
+                   f"{med('time_to_egress_s', 0):>6}/{med('time_to_egress_s', 1):<6} "
+                   f"{med('path_ratio', 0):>5}/{med('path_ratio', 1):<5}  {only or '-'} | "
+                   f"{gained or '-'}")
+    return "\n".join(out)
 
 
 if __name__ == "__main__":
