@@ -231,6 +231,7 @@ class ExploreSpecIn:
     frontiers: FrontierParams = field(default_factory=lambda: EXPLORE_FRONTIERS)
     body_guard: bool = True  # the body guard and active sensing (see build_explore_stack)
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
+    ban_s: float = 30.0  # FrontierGoals: a failed, timed-out or stalled-on goal is out this long
     pivot_guard: bool = True  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
@@ -276,6 +277,8 @@ class ExploreSpecIn:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise InputError(f"{name} {v}: must be >= 0")
+        if not (math.isfinite(self.ban_s) and self.ban_s >= 0):
+            raise InputError(f"ban_s {self.ban_s}: must be >= 0 (s)")
         if not self.switch_ratio >= 1.0:  # inf: keep a goal until reached or gone
             raise InputError(f"switch_ratio {self.switch_ratio}: must be >= 1")
         if self.body_guard and self.touch_guard:
@@ -436,7 +439,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     assert alg.planner is not None
     lc = config.layered
     goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
-                          switch_ratio=spec.switch_ratio, commit=spec.commit,
+                          switch_ratio=spec.switch_ratio, ban_s=spec.ban_s,
+                          commit=spec.commit,
                           lift_bans=spec.lift_bans)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,

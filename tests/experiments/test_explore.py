@@ -63,6 +63,10 @@ def test_spec_check():
     with pytest.raises(InputError, match="turn_room"):
         ExploreSpecIn(turn_room=True, body_guard=False, pivot_guard=False).check()
     ExploreSpecIn(turn_room=True, pivot_strict=True, guard_turn_hold=1.0).check()
+    for bad in (-1.0, math.inf, math.nan):
+        with pytest.raises(InputError, match="ban_s"):
+            ExploreSpecIn(ban_s=bad).check()
+    ExploreSpecIn(ban_s=0.0).check()
     with pytest.raises(InputError, match="egress"):
         run_explore(ExploreSpecIn(course="figure8"), CFG)
 
@@ -239,3 +243,14 @@ def test_a_stall_plans_a_maneuver_along_the_path_else_the_trail_recovery(blocked
         assert cmd.v_mps > 0.0 or cmd.omega_radps != 0.0
     # stall_s (4 s) after the last pose more than stall_m (5 cm) away (t = 1.2 s)
     assert 5.2 <= t <= 5.5
+
+
+def test_ban_s_reaches_the_frontier_goals():
+    course = load_course("maze-deadend")
+    world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
+    for ban in (30.0, 10.0):
+        stack, goals = build_explore_stack(CFG, world, ExploreSpecIn(ban_s=ban))
+        try:
+            assert goals.ban_s == ban
+        finally:
+            stack.close()
