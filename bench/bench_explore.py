@@ -12,10 +12,10 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--config FILE] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
-[--min-distance M] [--wall-close M] [--switch R] [--ban S] [--png DIR] [--json FILE]
-[--workers N] [--against ROWS.json]`` (the options of :class:`ExploreSpecIn` and
-:class:`FrontierParams` of those names; unset: the explore defaults; measurements in
-``build_explore_stack``'s doc).
+[--min-distance M] [--wall-close M] [--switch R] [--ban S] [--[no-]ban-reached]
+[--png DIR] [--json FILE] [--workers N] [--against ROWS.json]`` (the options of
+:class:`ExploreSpecIn` and :class:`FrontierParams` of those names; unset: the explore
+defaults; measurements in ``build_explore_stack``'s doc).
 ≈ 10–40 s of wall time per trial; ``--workers 2`` runs two at a time (the rows are the
 same: every trial is seeded). ``--png`` draws every trial's trajectory
 (``tacplan.plot.draw_trial``). ``--against`` pairs this run with another's ``--json`` rows
@@ -96,7 +96,8 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("path_clearance_m", args.path_clearance),
                               ("path_clearance_cost", args.path_clearance_cost),
                               ("switch_ratio", args.switch),
-                              ("ban_s", args.ban)) if v is not None}
+                              ("ban_s", args.ban),
+                              ("ban_reached", args.ban_reached)) if v is not None}
     opts = {k: None if v is OFF else v for k, v in opts.items()}
     if args.mid_arm is not None:
         opts["mid_arm"] = tuple(args.mid_arm)
@@ -193,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     ap.add_argument("--ban", type=float, default=None, metavar="S",
                     help="how long a failed or stalled-on goal is out (ExploreSpecIn.ban_s)")
+    ap.add_argument("--ban-reached", action=on_off, default=None,
+                    help="a goal reached while still a frontier is banned (ban_reached)")
     ap.add_argument("--workers", type=int, default=1,
                     help="trials in parallel on a process pool (1: in this process)")
     ap.add_argument("--against", type=Path, default=None, metavar="ROWS.json",

@@ -93,7 +93,9 @@ class FrontierGoals:
     ``keep_m`` for ``ban_s``. When no frontier keeps ``params.clearance_m``, the others are
     taken (a tight spot). With ``lift_bans``, when every frontier left is banned the bans
     are lifted (``bans_lifted`` counts it): a goal that failed once is a better target than
-    none, with which the robot drives on a stale path or stands. Frontiers are searched at
+    none, with which the robot drives on a stale path or stands. With ``ban_reached``, a goal
+    reached while still a frontier (the arm could not clear it from there) is banned too,
+    so the next choice does not bring the robot back to it. Frontiers are searched at
     most every ``min_interval_s``. ``history`` keeps ``(t_s, x_m, y_m, score)`` of every
     choice.
     """
@@ -102,8 +104,9 @@ class FrontierGoals:
                  reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 30.0,
                  min_interval_s: float = 0.5, commit: bool = False,
-                 lift_bans: bool = False) -> None:
+                 lift_bans: bool = False, ban_reached: bool = False) -> None:
         self.world = world
+        self.ban_reached = ban_reached
         self.commit = commit
         self.lift_bans = lift_bans
         self.bans_lifted = 0
@@ -168,6 +171,9 @@ class FrontierGoals:
             self._ban(g)
             g = self._goal = None
         reached = g is not None and math.hypot(g[0] - x_m, g[1] - y_m) < self.reach_m
+        if reached and self.ban_reached and self._still_frontier(self.world.occupancy.state(),
+                                                                 g):
+            self._ban(g)  # reached and still not cleared: the arm cannot, do not come back
         due = g is None or reached or t_s - self._checked_s >= self.period_s
         if due and t_s - self._checked_s >= self.min_interval_s:
             self._choose(x_m, y_m, t_s, field, keep=not reached)
@@ -232,6 +238,7 @@ class ExploreSpecIn:
     body_guard: bool = True  # the body guard and active sensing (see build_explore_stack)
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
     ban_s: float = 30.0  # FrontierGoals: a failed, timed-out or stalled-on goal is out this long
+    ban_reached: bool = False  # FrontierGoals: a goal reached while still a frontier is banned
     pivot_guard: bool = True  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
@@ -440,7 +447,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     lc = config.layered
     goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
                           switch_ratio=spec.switch_ratio, ban_s=spec.ban_s,
-                          commit=spec.commit,
+                          ban_reached=spec.ban_reached, commit=spec.commit,
                           lift_bans=spec.lift_bans)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,

@@ -254,3 +254,26 @@ def test_ban_s_reaches_the_frontier_goals():
             assert goals.ban_s == ban
         finally:
             stack.close()
+
+
+@pytest.mark.parametrize("ban_reached", [False, True])
+def test_a_goal_reached_while_still_a_frontier_is_banned_with_ban_reached(ban_reached):
+    """The robot stands within reach of its goal and the goal's ground is still unknown
+    (the arm could not clear it): with ``ban_reached`` it is banned, and back where it
+    chose it the robot gets another goal; without, it gets the same goal again there."""
+    world, _, _ = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    goals = FrontierGoals(world, ban_reached=ban_reached, switch_ratio=1.0)
+    g = goals.goal(0.45, 0.5, 0.0, 0.0, field)
+    assert g is not None
+    # drive to within reach of it: the same map, so it is still a frontier
+    ang = math.atan2(0.5 - g[1], 0.45 - g[0])
+    at = (g[0] + 0.2 * math.cos(ang), g[1] + 0.2 * math.sin(ang))
+    g2 = goals.goal(*at, 0.0, 1.0, field)
+    banned = [b[:2] for b in goals._bans]
+    assert banned == ([g] if ban_reached else [])
+    assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > goals.keep_m
+    g3 = goals.goal(0.45, 0.5, 0.0, 4.0, field)  # back at the start, a re-choice later
+    assert g3 is not None
+    assert (math.hypot(g3[0] - g[0], g3[1] - g[1]) > goals.keep_m) == ban_reached
