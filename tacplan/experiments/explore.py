@@ -237,7 +237,7 @@ class ExploreSpecIn:
     frontiers: FrontierParams = field(default_factory=lambda: EXPLORE_FRONTIERS)
     body_guard: bool = True  # the body guard and active sensing (see build_explore_stack)
     switch_ratio: float = 1.3  # FrontierGoals: a kept goal yields to one scoring this x more
-    ban_s: float = 30.0  # FrontierGoals: a failed, timed-out or stalled-on goal is out this long
+    ban_s: float = 10.0  # FrontierGoals: a failed, timed-out or stalled-on goal is out this long
     ban_reached: bool = False  # FrontierGoals: a goal reached while still a frontier is banned
     pivot_guard: bool = True  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
@@ -409,6 +409,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       unconfirmed ground is sensed and taken after the guard's ``sense_wait_s``;
     - ``lift_bans`` (on): when every frontier is banned the bans are lifted (no goal left
       the robot on a stale path);
+    - ``ban_s`` (10 s; was 30 s): how long a goal that failed, timed out or led to a stall
+      is out — after a stall beside a frontier it can come back before the robot has
+      travelled to the far pockets and back;
     - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
@@ -440,8 +443,11 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     (not taken); a clearance band on the cost field (0.15 m, 2/m) instead: room and dog-leg
     seeds 0–9 5/10 and 1/10 against 6/10 and 3/10; ``turn_room``: 14/20, 16/20, 9/20 (39
     of 60 against 37, within the seed-block noise), with ``pivot_strict`` or
-    ``guard_turn_hold`` worse on the dog-leg (``docs/explore.md`` has the tables and what
-    the failures are)."""
+    ``guard_turn_hold`` worse on the dog-leg. ``ban_s`` 10 s instead of 30 s: **19/20, 14/20,
+    9/20** (and dog-leg seeds 20–39 12/20 against 7/20): of 80 paired trials 14 got out
+    only with it and 4 only without, exact McNemar p = 0.03 — the first option with a
+    paired effect, hence the default (``docs/explore.md`` has the tables and what the
+    failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
