@@ -171,8 +171,8 @@ class FrontierGoals:
             self._ban(g)
             g = self._goal = None
         reached = g is not None and math.hypot(g[0] - x_m, g[1] - y_m) < self.reach_m
-        if reached and self.ban_reached and self._still_frontier(self.world.occupancy.state(),
-                                                                 g):
+        if reached and self.ban_reached and \
+                self._still_frontier(self.world.occupancy.state(), g):
             self._ban(g)  # reached and still not cleared: the arm cannot, do not come back
         due = g is None or reached or t_s - self._checked_s >= self.period_s
         if due and t_s - self._checked_s >= self.min_interval_s:
@@ -280,12 +280,10 @@ class ExploreSpecIn:
         if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
                                                  self.inflation_m >= 0):
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
-        for name in ("path_clearance_m", "path_clearance_cost"):
+        for name in ("path_clearance_m", "path_clearance_cost", "ban_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise InputError(f"{name} {v}: must be >= 0")
-        if not (math.isfinite(self.ban_s) and self.ban_s >= 0):
-            raise InputError(f"ban_s {self.ban_s}: must be >= 0 (s)")
         if not self.switch_ratio >= 1.0:  # inf: keep a goal until reached or gone
             raise InputError(f"switch_ratio {self.switch_ratio}: must be >= 1")
         if self.body_guard and self.touch_guard:
@@ -443,7 +441,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     (not taken); a clearance band on the cost field (0.15 m, 2/m) instead: room and dog-leg
     seeds 0–9 5/10 and 1/10 against 6/10 and 3/10; ``turn_room``: 14/20, 16/20, 9/20 (39
     of 60 against 37, within the seed-block noise), with ``pivot_strict`` or
-    ``guard_turn_hold`` worse on the dog-leg. ``ban_s`` 10 s instead of 30 s: **19/20, 14/20,
+    ``guard_turn_hold`` worse on the dog-leg. ``ban_s`` 10 s instead of 30 s: **14/20, 19/20,
     9/20** (and dog-leg seeds 20–39 12/20 against 7/20): of 80 paired trials 14 got out
     only with it and 4 only without, exact McNemar p = 0.03 — the first option with a
     paired effect, hence the default (``docs/explore.md`` has the tables and what the
