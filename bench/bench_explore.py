@@ -35,6 +35,7 @@ import time
 from collections import Counter, deque
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from itertools import repeat
 from pathlib import Path
 
 from tacplan.atomic import atomic_open
@@ -106,10 +107,9 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
     return ExploreSpecIn(course=course, policy=args.policy, seed=seed, frontiers=fp, **opts)
 
 
-def _trial(job: tuple[ExploreSpecIn, Path | None], cfg: Config) -> dict:
+def _trial(spec: ExploreSpecIn, cfg: Config, png: Path | None) -> dict:
     """Run one trial (in this process or a pool's) and return its row; with a PNG
     directory, draw it there."""
-    spec, png = job
     t0 = time.perf_counter()
     last: deque[str] = deque(maxlen=42)  # the binding limits of the last 0.5 s
 
@@ -204,13 +204,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="a config file over the defaults (e.g. [sim.odometry] to change drift)")
     args = ap.parse_args(argv)
     cfg = load_config(args.config)
-    specs = [(_spec(args, course, seed), args.png) for course in args.course
+    specs = [_spec(args, course, seed) for course in args.course
              for seed in range(args.first_seed, args.first_seed + args.seeds)]
     rows: list[dict] = []
     pool = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
     try:
-        results = pool.map(_trial, specs, [cfg] * len(specs)) if pool is not None else \
-            (_trial(spec, cfg) for spec in specs)
+        results = (pool.map if pool is not None else map)(_trial, specs, repeat(cfg),
+                                                          repeat(args.png))
         for row in results:  # in seed order, as each finishes
             rows.append(row)
             print(f"{row['course']:<14} seed {row['seed']:>2}: {row['end']:<15} "
@@ -271,15 +271,17 @@ def paired_table(a_rows: list[dict], b_rows: list[dict]) -> str:
         mc = mcnemar_exact([x["success"] for x, _ in pairs], [y["success"] for _, y in pairs])
         both = [(x, y) for x, y in pairs if x["success"] and y["success"]]
 
-        def med(key: str, i: int, both=both) -> str:
-            return _fmt(_med([p[i][key] for p in both]), ".1f" if key[0] == "t" else ".2f")
+        def med(key: str, i: int, f: str, both=both) -> str:
+            return _fmt(_med([p[i][key] for p in both]), f)
 
         only = " ".join(str(x["seed"]) for x, y in pairs if x["success"] and not y["success"])
         gained = " ".join(str(y["seed"]) for x, y in pairs if y["success"] and not x["success"])
         out.append(f"{course:<14} {len(pairs):>5} {sum(x['success'] for x, _ in pairs):>3} "
                    f"{sum(y['success'] for _, y in pairs):>3} {mc.p:>9.3f}  "
-                   f"{med('time_to_egress_s', 0):>6}/{med('time_to_egress_s', 1):<6} "
-                   f"{med('path_ratio', 0):>5}/{med('path_ratio', 1):<5}  {only or '-'} | "
+                   f"{med('time_to_egress_s', 0, '.1f'):>6}/"
+                   f"{med('time_to_egress_s', 1, '.1f'):<6} "
+                   f"{med('path_ratio', 0, '.2f'):>5}/{med('path_ratio', 1, '.2f'):<5}  "
+                   f"{only or '-'} | "
                    f"{gained or '-'}")
     return "\n".join(out)
 

@@ -102,7 +102,7 @@ class FrontierGoals:
 
     def __init__(self, world: WorldModel, params: FrontierParams | None = None, *,
                  reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
-                 keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 30.0,
+                 keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 10.0,
                  min_interval_s: float = 0.5, commit: bool = False,
                  lift_bans: bool = False, ban_reached: bool = False) -> None:
         self.world = world

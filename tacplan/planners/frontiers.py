@@ -91,11 +91,6 @@ class FrontierParams:
     min_gain_m2: float = 0.005
     tight_score: float = 0.0
 
-    @property
-    def tight(self) -> bool:
-        """Whether clusters without a clear cell are targets too (``tight_score > 0``)."""
-        return self.tight_score > 0 and self.clearance_m > 0
-
     def __post_init__(self) -> None:
         for name, ok in (("reach_m", self.reach_m > 0), ("tile_m", self.tile_m > 0),
                          ("min_cells", self.min_cells >= 1),
@@ -314,7 +309,7 @@ def find_frontiers(state: np.ndarray, field: CostField, start_xy: tuple[float, f
     off = (ix - cx[lab]) ** 2 + (iy - cy[lab]) ** 2
     pick = _first_per_cluster(lab, np.where(usable, off, np.inf))
     factor = np.ones(k)
-    if params.tight and clear is not None:
+    if params.tight_score > 0 and clear is not None:
         # clusters with no clear cell: their most-clear reachable cell, the score scaled
         got = np.zeros(k, dtype=bool)
         got[lab[pick]] = True
