@@ -83,6 +83,43 @@ def test_mid_arm_corner_contact_bends_with_little_force():
     assert max(abs(r.bend_rad) for r in mids) > 0.1
 
 
+def test_a_mid_arm_corner_lies_on_the_straight_arm_at_the_stall_angle():
+    """What the explore stack's mid-arm marks rely on: the joint stalls where the straight
+    arm first meets the corner, so the touched point lies on the straight arm at the
+    encoder's angle (within 1 mm), inside the reach -- while the bent arc wraps past it.
+    Random boxes with a corner inside the reach, swept for 2 s from a body at the origin."""
+    from tacplan.sim.geometry import box_polygon, polygon_edges
+    rng = np.random.default_rng(11)
+    L = DEFAULT.tentacle.arm_length_m
+    mx, my = DEFAULT.tentacle.mount_x_m, DEFAULT.tentacle.mount_y_m
+    cmd = TentacleCommand(SweepMode.SWEEP, math.radians(60), 1.0, 0.0)
+    mids = off_arc = 0
+    for _ in range(40):
+        d, b = rng.uniform(0.12, 0.95 * L), rng.uniform(-1.0, 1.0)
+        cx, cy = mx + d * math.cos(b), my + d * math.sin(b)  # the corner
+        yaw = b + rng.uniform(-0.6, 0.6)  # the box lies beyond its corner
+        poly = box_polygon(0.0, 0.0, 0.3, 0.3, yaw)
+        k = int(np.argmin(poly @ np.array([math.cos(b), math.sin(b)])))
+        poly = poly - poly[k] + np.array([cx, cy])
+        if Scene(*polygon_edges(poly)).distance(mx, my) < 0.1:
+            continue
+        t = Tentacle(Scene(*polygon_edges(poly)), DEFAULT.tentacle, TentacleParams())
+        for _ in range(166):
+            r = t.step(0.0, 0.0, 0.0, cmd, DT)
+            if r.contact != "mid":
+                continue
+            mids += 1
+            u = np.array([math.cos(r.joint_rad), math.sin(r.joint_rad)])
+            rel = np.array([r.touch_x_m - mx, r.touch_y_m - my])
+            along = float(rel @ u)
+            assert abs(float(rel[0] * u[1] - rel[1] * u[0])) < 1e-3  # on the straight arm
+            assert 0.0 < along <= L + 1e-9
+            ax, ay = KIN.arm_points_robot(r.joint_rad, r.bend_rad, np.array([along]))
+            off_arc += math.hypot(float(ax[0]) - r.touch_x_m, float(ay[0]) - r.touch_y_m) > 0.01
+    assert mids > 50
+    assert off_arc > mids // 2  # the bent arc at the same length is not where it touched
+
+
 def test_stowed_arm_never_touches():
     t = Tentacle(_wall_scene(0.3), DEFAULT.tentacle, TentacleParams())
     for _ in range(100):
