@@ -13,6 +13,7 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--give-up S|off] [--config FILE] [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
 [--min-distance M] [--wall-close M] [--switch R] [--ban S] [--[no-]ban-reached]
+[--[no-]triangulate]
 [--png DIR] [--json FILE] [--workers N] [--against ROWS.json]`` (the options of
 :class:`ExploreSpecIn` and :class:`FrontierParams` of those names; unset: the explore
 defaults; measurements in ``build_explore_stack``'s doc).
@@ -98,7 +99,8 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("path_clearance_cost", args.path_clearance_cost),
                               ("switch_ratio", args.switch),
                               ("ban_s", args.ban),
-                              ("ban_reached", args.ban_reached)) if v is not None}
+                              ("ban_reached", args.ban_reached),
+                              ("mid_arm_triangulate", args.triangulate)) if v is not None}
     opts = {k: None if v is OFF else v for k, v in opts.items()}
     if args.mid_arm is not None:
         opts["mid_arm"] = tuple(args.mid_arm)
@@ -194,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the rows to this file")
     ap.add_argument("--ban", type=float, default=None, metavar="S",
                     help="how long a failed or stalled-on goal is out (ExploreSpecIn.ban_s)")
+    ap.add_argument("--triangulate", action=on_off, default=None,
+                    help="mid-arm corners from intersected stall lines (mid_arm_triangulate)")
     ap.add_argument("--ban-reached", action=on_off, default=None,
                     help="a goal reached while still a frontier is banned (ban_reached)")
     ap.add_argument("--workers", type=int, default=1,

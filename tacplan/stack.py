@@ -46,6 +46,7 @@ from tacplan.local.protocol import (
 )
 from tacplan.local.recovery import TrailRecovery
 from tacplan.maps.kinematics import TentacleKinematics
+from tacplan.maps.mid_arm import MidArmLocator, MidArmParams
 from tacplan.maps.occupancy import classify
 from tacplan.maps.polyline import Polyline
 from tacplan.maps.world import RayEval, UpdateReport, WorldModel
@@ -422,7 +423,7 @@ class Stack:
                  recovery: TrailRecovery | None = None, guard_senses: bool = True,
                  recovery_guarded: bool = False,
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
-                 pivot_strict: bool = False) -> None:
+                 pivot_strict: bool = False, mid_arm_triangulate: bool = False) -> None:
         self.config = config
         # a turn in place the guards keep refusing: first drive straight to where it is clear
         if turn_room and guard is None and pivot is None:
@@ -451,6 +452,8 @@ class Stack:
         self.guard_senses = guard_senses  # the guard aims the tentacle (Stack._sense)
         self.mid_arm = mid_arm
         self._kin = TentacleKinematics(config.tentacle)
+        self._mid_locator = MidArmLocator(self._kin, MidArmParams(fallback_frac=mid_arm[1])) \
+            if mid_arm is not None and mid_arm_triangulate else None
         self.sense_lean = sense_lean
         self.guard = guard
         self.pivot = pivot
@@ -674,8 +677,17 @@ class Stack:
     def _mark_mid_arm(self, t_s: float, pose, samples: list[TactileSample]) -> None:
         """Mid-arm contacts as touched cells (explore, ``mid_arm = (bend_min_rad, frac)``):
         a sample bent by at least ``bend_min_rad`` with the tip force below the contact
-        threshold met something along the arm (a corner inside its reach); the point of the
-        bent arm at ``frac`` of its length is added as a contact (occupancy and memory)."""
+        threshold met something along the arm (a corner inside its reach). The joint stalled
+        where the *straight* arm first met that corner, and the arm then bent around it: the
+        corner lies on the straight arm at the encoder's angle, not on the bent arc (which
+        wraps past it into free space). The point of the straight arm at ``frac`` of its
+        length is added as a contact (occupancy and memory). Measured on the simulator
+        (dog-leg seed 5, room seed 10, maze seed 1; 150-190 samples each): the corner lies
+        on that line at 0.21-0.35 m (10th-90th percentile; the arm is 0.35 m), so the
+        straight point at 0.9 L is 0.2-1.5 cm from the true geometry (median), the bent
+        arc's point at 0.7 L, as before, 4-10 cm. With ``mid_arm_triangulate`` the point is
+        :class:`~tacplan.maps.mid_arm.MidArmLocator`'s instead: the stall lines of a moving
+        mount intersected (the straight point at ``frac`` until they meet)."""
         assert self.mid_arm is not None
         bend_min, frac = self.mid_arm
         f_min = self.config.terrain.contact_force_n
@@ -683,8 +695,14 @@ class Stack:
         xs, ys = [], []
         for smp in samples:
             if abs(smp.bend_rad) >= bend_min and smp.fsr_n < f_min:
-                rx, ry = self._kin.arm_points_robot(smp.joint_rad, smp.bend_rad, s)
-                wx, wy = pose.to_world(float(rx[0]), float(ry[0]))
+                if self._mid_locator is not None:
+                    pt = self._mid_locator.add(smp.t_s, pose, smp.joint_rad, smp.bend_rad)
+                    if pt is None:
+                        continue
+                    wx, wy = pt
+                else:
+                    rx, ry = self._kin.arm_points_robot(smp.joint_rad, 0.0, s)
+                    wx, wy = pose.to_world(float(rx[0]), float(ry[0]))
                 xs.append(wx)
                 ys.append(wy)
         if xs:

@@ -709,20 +709,24 @@ def test_mid_arm_contacts_become_touched_cells():
     from tacplan.maps.occupancy import OCCUPIED
     from tacplan.types import TactileSample
     stack = make_stack("layered-dstar")
-    stack.mid_arm = (0.15, 0.7)
+    stack.mid_arm = (0.15, 0.9)
     s = COURSE.start
     f = DEFAULT.terrain.contact_force_n
     free_bend = TactileSample(DT, 1, 0.0, 0.05, 0.3)  # barely bent: nothing met
     tip = TactileSample(2 * DT, 2, 2.0 * f, 0.3, 0.3)  # the tip's own contact: not mid-arm
-    mid = TactileSample(3 * DT, 3, 0.0, 0.3, 0.3)  # bent, no tip force: mid-arm
-    rx, ry = TentacleKinematics(DEFAULT.tentacle).arm_points_robot(
-        0.3, 0.3, np.array([0.7 * DEFAULT.tentacle.arm_length_m]))
-    wx, wy = s.to_world(float(rx[0]), float(ry[0]))
+    mid = TactileSample(3 * DT, 3, 0.0, 0.6, 0.3)  # bent, no tip force: mid-arm
+    kin = TentacleKinematics(DEFAULT.tentacle)
+    at = np.array([0.9 * DEFAULT.tentacle.arm_length_m])
     g = stack.world.geometry
-    ix, iy = g.world_to_cell(np.array([wx]), np.array([wy]))
 
-    def occupied() -> bool:
-        return bool(stack.world.occupancy.state()[int(iy[0]), int(ix[0])] == OCCUPIED)
+    def cell(bend: float) -> tuple[int, int]:
+        rx, ry = kin.arm_points_robot(0.3, bend, at)
+        wx, wy = s.to_world(float(rx[0]), float(ry[0]))
+        ix, iy = g.world_to_cell(np.array([wx]), np.array([wy]))
+        return int(iy[0]), int(ix[0])
+
+    def occupied(bend: float = 0.0) -> bool:  # 0: on the straight arm at the stall angle
+        return bool(stack.world.occupancy.state()[cell(bend)] == OCCUPIED)
 
     stack.tick(state_at(DT), [free_bend])
     assert not occupied()
@@ -731,3 +735,4 @@ def test_mid_arm_contacts_become_touched_cells():
     assert len(stack.world.contacts) == n_before  # tip contacts are the world's own
     stack.tick(state_at(3 * DT), [mid])
     assert occupied()
+    assert not occupied(0.6)  # not on the bent arc, which wraps past the corner

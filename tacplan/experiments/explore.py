@@ -242,7 +242,8 @@ class ExploreSpecIn:
     pivot_guard: bool = True  # turns in place keep a direction, never swing into a contact
     commit: bool = False  # keep a goal while frontier ground with gain is within keep_m of it
     sense_lean: bool = False  # the sweep leans toward the turn (Stack.lean_sweep)
-    mid_arm: tuple[float, float] | None = (0.15, 0.7)  # (bend_min_rad, frac): _mark_mid_arm
+    mid_arm: tuple[float, float] | None = (0.15, 0.9)  # (bend_min_rad, frac): _mark_mid_arm
+    mid_arm_triangulate: bool = True  # mid-arm corners from intersected stall lines
     touch_guard: bool = False  # instead of body_guard: keep off touched cells, no sensing
     recovery: bool = True  # a stalled body goes back along its trail, the goal dropped
     blind_cells: int | None = None  # body guard: swept unknown cells out of the arm's reach
@@ -392,8 +393,11 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       ``blind_cells`` (None) also bounds the unconfirmed swept cells out of the arm's reach;
     - ``pivot_guard`` (on): :meth:`Stack._pivot_turn` (turns in place keep one direction and
       never swing the body into a touched cell);
-    - ``mid_arm`` (``(0.15, 0.7)``): :meth:`Stack._mark_mid_arm` (corners met mid-arm become
-      touched cells);
+    - ``mid_arm`` (``(0.15, 0.9)``): :meth:`Stack._mark_mid_arm` (corners met mid-arm become
+      touched cells); ``mid_arm_triangulate`` (on): where the stall lines of the moving
+      mount meet (:class:`~tacplan.maps.mid_arm.MidArmLocator`), else on the straight arm
+      at 0.9 of its length (off: always there; before 2026-12-20 the bent arc's point at
+      0.7, 4-10 cm into free space);
     - ``recovery`` (on): :class:`~tacplan.local.recovery.TrailRecovery` (a body that stalls
       4 s goes back 0.3 m along its own trail, and the goal that led there is dropped);
       ``guard_recovery`` (on): its commands go through the pivot guard's swept check (no
@@ -491,7 +495,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  recovery_guarded=spec.guard_recovery,
                  maneuver=ManeuverPlanner(world, rc.length_m, rc.width_m)
                  if spec.maneuver else None, turn_room=spec.turn_room,
-                 pivot_strict=spec.pivot_strict), goals
+                 pivot_strict=spec.pivot_strict,
+                 mid_arm_triangulate=spec.mid_arm_triangulate), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

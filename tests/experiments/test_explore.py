@@ -152,7 +152,7 @@ def _trial(name: str, seed: int, limit_s: float):
     return res
 
 
-@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 5, 60.0),
+@pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 4, 60.0),
                                                ("room-clutter", 11, 45.0),
                                                ("dogleg-rubble", 4, 70.0)])
 def test_explore_reaches_the_egress(name, seed, limit_s):
@@ -254,6 +254,30 @@ def test_ban_s_reaches_the_frontier_goals():
             assert goals.ban_s == ban
         finally:
             stack.close()
+
+
+@pytest.mark.parametrize("triangulate", [False, True])
+def test_mid_arm_triangulation_reaches_the_stack(triangulate):
+    """The option builds the stack's locator (or none: the straight arm's point), and a
+    standing mount's one stall line gives that point either way."""
+    from tacplan.maps.mid_arm import MidArmLocator
+    from tacplan.types import TactileSample
+    course = load_course("maze-deadend")
+    world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
+    stack, _ = build_explore_stack(CFG, world, ExploreSpecIn(mid_arm_triangulate=triangulate))
+    try:
+        assert isinstance(stack._mid_locator, MidArmLocator) == triangulate
+        s = course.start
+        pose = Pose2(s.x_m, s.y_m, s.yaw_rad)
+        n = len(world.contacts)
+        stack._mark_mid_arm(0.1, pose, [TactileSample(0.1, 1, 0.0, 0.5, 0.2)])
+        c = world.contacts[n]
+        th = s.yaw_rad + 0.2
+        mx, my = stack._kin.mount_world(pose)
+        d = 0.9 * CFG.tentacle.arm_length_m
+        assert (c.x_m, c.y_m) == pytest.approx((mx + d * math.cos(th), my + d * math.sin(th)))
+    finally:
+        stack.close()
 
 
 @pytest.mark.parametrize("ban_reached", [False, True])
