@@ -682,10 +682,11 @@ class Stack:
         corner lies on the straight arm at the encoder's angle, not on the bent arc (which
         wraps past it into free space). The point of the straight arm at ``frac`` of its
         length is added as a contact (occupancy and memory). Measured on the simulator
-        (dog-leg seed 5, room seed 10, maze seed 1; 150-190 samples each): the corner lies
-        on that line at 0.21-0.35 m (10th-90th percentile; the arm is 0.35 m), so the
-        straight point at 0.9 L is 0.2-1.5 cm from the true geometry (median), the bent
-        arc's point at 0.7 L, as before, 4-10 cm. With ``mid_arm_triangulate`` the point is
+        (dog-leg seeds 4 and 5, room 10, maze 1; 150-420 samples each): the corner lies on
+        that line at 0.21-0.35 m (10th-90th percentile; the arm is 0.35 m), so the straight
+        point at 0.9 L is 2-3 cm from where the arm touched (median; p90 14 cm where corners
+        come close to the mount), the bent arc's point at 0.7 L, as before, 6-9 cm (4-10 cm
+        from any true geometry: in free space). With ``mid_arm_triangulate`` the point is
         :class:`~tacplan.maps.mid_arm.MidArmLocator`'s instead: the stall lines of a moving
         mount intersected (the straight point at ``frac`` until they meet)."""
         assert self.mid_arm is not None

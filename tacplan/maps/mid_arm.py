@@ -17,10 +17,12 @@ to ``L + tol``) and is supported by at least ``min_support`` kept lines passing 
 new line (the new line included): lines from two different corners meet somewhere, but
 the lines of one stall episode, seen from a moving mount, agree. The best-supported
 intersection (ties: the widest angle), refined to the point nearest its supporting lines
-(least squares), is the corner. Without one — the body standing still, or the first samples of an
-episode — :meth:`MidArmLocator.add` returns the point of the straight arm at
-``fallback_frac`` of its length (on the simulator the corner lies on that line at
-0.21–0.35 m of the 0.35 m arm, 10th–90th percentile; ``None`` disables the fallback).
+(least squares), is the corner. A line is kept only when its mount has moved 5 mm from the
+last kept line's (a standing mount adds no view). Without an intersection — the body
+standing still, or the first samples of an episode — :meth:`MidArmLocator.add` returns the
+point of the straight arm at ``fallback_frac`` of its length (on the simulator the corner
+lies on that line at 0.21–0.35 m of the 0.35 m arm, 10th–90th percentile; ``None``
+disables the fallback).
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ class MidArmLocator:
         mx, my, ux, uy = self.line(pose, joint_rad)
         sign = 1.0 if bend_rad >= 0 else -1.0
         best = self._intersect(mx, my, ux, uy, sign)
-        if not self._repeats(mx, my, ux, uy, sign):
+        if not self._repeats(mx, my, sign):
             self._lines.append((t_s, mx, my, ux, uy, sign))
         if best is not None:
             self.triangulated += 1
@@ -105,7 +107,7 @@ class MidArmLocator:
     #: Intersections tried per sample: the kept lines at the widest angles to the new one.
     CANDIDATES = 16
 
-    def _repeats(self, mx: float, my: float, ux: float, uy: float, sign: float) -> bool:
+    def _repeats(self, mx: float, my: float, sign: float) -> bool:
         """Whether the new line's mount is within ``SAME_MOUNT_M`` of the last kept line of
         its sign (a standing or creeping mount: hardly another view, and every kept line
         makes the support count slower). The line is still intersected."""
