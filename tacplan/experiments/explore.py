@@ -257,7 +257,7 @@ class ExploreSpecIn:
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
     maneuver: bool = False  # a stall first plans a body maneuver along the path
     lift_bans: bool = True  # FrontierGoals: all frontiers banned -> the bans are lifted
-    turn_room: bool = False  # a refused turn in place first shifts to where it is clear
+    turn_room: bool = True  # a refused turn in place first shifts to where it is clear
     pivot_strict: bool = False  # the pivot guard's turns also pass the body guard's check
     guard_turn_hold: float | None = None  # body guard turn_hold_s (a substitute's direction)
     path_clearance_m: float = 0.0  # cost field: the clearance band beyond the inflation (m)
@@ -448,8 +448,11 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     ``guard_turn_hold`` worse on the dog-leg. ``ban_s`` 10 s instead of 30 s: **14/20, 19/20,
     9/20** (and dog-leg seeds 20–39 12/20 against 7/20): of 80 paired trials 14 got out
     only with it and 4 only without, exact McNemar p = 0.03 — the first option with a
-    paired effect, hence the default (``docs/explore.md`` has the tables and what the
-    failures are)."""
+    paired effect, hence the default. With mid-arm corners triangulated (default since):
+    14 → 17/20 room, 19/20 maze, 21 → 26/40 dog-leg; then ``turn_room`` on that map gains
+    everywhere (maze 20/20, room 36/40 over seeds 0–39 against 28/40, dog-leg 28/40
+    against 26/40; 16 : 5 paired, p ≈ 0.03), hence the default too (``docs/explore.md``
+    has the tables and what the failures are)."""
     alg = algorithm(spec.policy, spec.gate)
     assert alg.planner is not None
     lc = config.layered
