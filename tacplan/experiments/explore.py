@@ -95,7 +95,11 @@ class FrontierGoals:
     are lifted (``bans_lifted`` counts it): a goal that failed once is a better target than
     none, with which the robot drives on a stale path or stands. With ``ban_reached``, a goal
     reached while still a frontier (the arm could not clear it from there) is banned too,
-    so the next choice does not bring the robot back to it. Frontiers are searched at
+    so the next choice does not bring the robot back to it. With ``hold_near``, a goal the
+    robot has come within ``params.min_distance_m`` of (straight line; no candidate then
+    because it is that near, not yet ``reach_m``-reached) is kept while still a frontier:
+    without it, the periodic re-choice between the two distances drops the goal ahead for
+    the best of the farther ones, often behind the body. Frontiers are searched at
     most every ``min_interval_s``. ``history`` keeps ``(t_s, x_m, y_m, score)`` of every
     choice.
     """
@@ -104,8 +108,10 @@ class FrontierGoals:
                  reach_m: float = 0.25, period_s: float = 2.0, timeout_s: float = 25.0,
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 10.0,
                  min_interval_s: float = 0.5, commit: bool = False,
-                 lift_bans: bool = False, ban_reached: bool = False) -> None:
+                 lift_bans: bool = False, ban_reached: bool = False,
+                 hold_near: bool = False) -> None:
         self.world = world
+        self.hold_near = hold_near
         self.ban_reached = ban_reached
         self.commit = commit
         self.lift_bans = lift_bans
@@ -206,6 +212,9 @@ class FrontierGoals:
         if keep and g is not None:
             if self.commit and self._still_frontier(state, g):
                 return  # committed: kept until reached, gone, failed or timed out
+            if self.hold_near and math.hypot(g[0] - x_m, g[1] - y_m) < \
+                    self.params.min_distance_m and self._still_frontier(state, g):
+                return  # out of the candidates only because the robot is nearly there
             near = [f for f in found if math.hypot(f.x_m - g[0], f.y_m - g[1]) <= self.keep_m]
             if near and best.score < self.switch_ratio * max(f.score for f in near):
                 return  # the current goal is still a frontier and about as good
@@ -252,6 +261,8 @@ class ExploreSpecIn:
     #                                unknown cells out of the arm's reach (None: any)
     guard_recovery: bool = True  # the recovery's commands go through the pivot/body guards
     recovery_give_up_s: float | None = 1.5  # a recovery making no progress this long ends
+    recovery_stall_rad: float | None = None  # stall watch: a net turn this large is progress
+    hold_near: bool = False  # FrontierGoals: a goal nearer than min_distance_m is kept
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -459,6 +470,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     goals = FrontierGoals(world, spec.frontiers, reach_m=lc.goal_reach_m,
                           switch_ratio=spec.switch_ratio, ban_s=spec.ban_s,
                           ban_reached=spec.ban_reached, commit=spec.commit,
+                          hold_near=spec.hold_near,
                           lift_bans=spec.lift_bans)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
@@ -492,7 +504,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
         if spec.pivot_guard else None
     return Stack(config, world, make_policy(alg.local, config, world), None, layer,
                  gate_obj, guard, pivot, spec.sense_lean, spec.mid_arm,
-                 TrailRecovery(RecoveryParams(give_up_s=spec.recovery_give_up_s))
+                 TrailRecovery(RecoveryParams(give_up_s=spec.recovery_give_up_s,
+                                              stall_rad=spec.recovery_stall_rad))
                  if spec.recovery else None,
                  guard_senses=spec.body_guard,
                  recovery_guarded=spec.guard_recovery,

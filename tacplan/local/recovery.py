@@ -5,7 +5,9 @@ motion the local policy asks for, a turn in place with no room, two goals pullin
 ways) cannot tell by itself which way is clear — except the way it came: the odometry
 trail is ground the body has already covered. :class:`TrailRecovery` keeps that trail (a
 point every ``spacing_m`` of travel, at most ``keep_m`` of it) and watches progress: when
-the body has moved less than ``stall_m`` over the last ``stall_s``, it takes over the
+the body has moved less than ``stall_m`` over the last ``stall_s`` — and, with
+``stall_rad`` set, turned less than that on net over the window (a turn in place toward a
+new heading is progress; turning to and fro is not) — it takes over the
 command and goes back along the trail for ``back_m`` (or what there is of it) at
 ``v_mps``, steering to the trail point ``lookahead_m`` back (``ω = gain·φ``, φ the bearing
 of that point from the end of the body facing it, clamped to ``omega_max_radps``; speed
@@ -59,6 +61,7 @@ class RecoveryParams:
     keep_m: float = 3.0
     max_s: float = 8.0
     give_up_s: float | None = None
+    stall_rad: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("stall_s", "stall_m", "back_m", "v_mps", "lookahead_m", "gain",
@@ -69,6 +72,9 @@ class RecoveryParams:
         if self.give_up_s is not None and not (math.isfinite(self.give_up_s) and
                                                self.give_up_s > 0):
             raise InputError(f"recovery give_up_s = {self.give_up_s!r}: must be finite and > 0")
+        if self.stall_rad is not None and not (math.isfinite(self.stall_rad) and
+                                               self.stall_rad > 0):
+            raise InputError(f"recovery stall_rad = {self.stall_rad!r}: must be finite and > 0")
         if self.keep_m < self.back_m:
             raise InputError(f"recovery keep_m = {self.keep_m} < back_m = {self.back_m}")
 
@@ -85,7 +91,7 @@ class TrailRecovery:
         p = self.params
         self._trail: deque[tuple[float, float]] = deque(
             maxlen=max(2, math.ceil(p.keep_m / p.spacing_m) + 1))
-        self._hist: deque[tuple[float, float, float]] = deque()  # t, x, y over stall_s
+        self._hist: deque[tuple[float, float, float, float]] = deque()  # t x y yaw, unwrapped
         self._active = False
         self._started_s = 0.0
         self._backed_m = 0.0
@@ -110,21 +116,26 @@ class TrailRecovery:
         """Restart the stall clock (the body was driven by something else meanwhile)."""
         self._hist.clear()
 
-    def _record(self, t_s: float, x: float, y: float) -> None:
+    def _record(self, t_s: float, x: float, y: float, yaw: float) -> None:
         if not self._trail or math.hypot(x - self._trail[-1][0],
                                          y - self._trail[-1][1]) >= self.params.spacing_m:
             self._trail.append((x, y))
         h = self._hist
-        h.append((t_s, x, y))
+        if h:  # heading unwrapped along the window: net turn = last - first
+            yaw = h[-1][3] + wrap_angle(yaw - h[-1][3])
+        h.append((t_s, x, y, yaw))
         # keep one entry at least stall_s old: the window then spans the whole stall_s
         while len(h) > 1 and t_s - h[1][0] >= self.params.stall_s:
             h.popleft()
 
     def _stalled(self, t_s: float, x: float, y: float) -> bool:
         h = self._hist
-        if not h or t_s - h[0][0] < self.params.stall_s - 1e-9:
+        p = self.params
+        if not h or t_s - h[0][0] < p.stall_s - 1e-9:
             return False  # not watched long enough yet
-        return max(math.hypot(px - x, py - y) for _, px, py in h) < self.params.stall_m
+        if p.stall_rad is not None and abs(h[-1][3] - h[0][3]) >= p.stall_rad:
+            return False  # turning toward a new heading
+        return max(math.hypot(px - x, py - y) for _, px, py, _ in h) < p.stall_m
 
     def update(self, t_s: float, pose: Pose2) -> tuple[float, float] | None:
         """The ``(v, ω)`` to send instead of the stack's command at ``t_s`` (None: the
@@ -159,7 +170,7 @@ class TrailRecovery:
             w = min(max(p.gain * phi, -p.omega_max_radps), p.omega_max_radps)
             speed = p.v_mps * max(0.0, math.cos(phi))  # turn that end onto the trail first
             return (speed if self._ahead else -speed, w)
-        self._record(t_s, x, y)
+        self._record(t_s, x, y, pose.yaw_rad)
         if self._stalled(t_s, x, y) and len(self._trail) >= 2:
             self._active = True
             self._started_s = t_s

@@ -201,6 +201,30 @@ def test_committed_goal_is_kept_until_no_longer_a_frontier():
     assert g2 is not None and math.hypot(g2[0] - g[0], g2[1] - g[1]) > committed.keep_m
 
 
+@pytest.mark.parametrize("hold", [False, True])
+def test_a_goal_nearer_than_min_distance_is_held_with_hold_near(hold):
+    """Between ``reach_m`` (reached) and ``min_distance_m`` (candidates start) the current
+    goal is no candidate: a periodic re-choice there drops it unless ``hold_near``, which
+    keeps it while it is a frontier — and lets it go once its ground is known."""
+    world, cx, cy = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    goals = FrontierGoals(world, hold_near=hold, switch_ratio=1.0)
+    assert goals.reach_m < 0.3 < goals.params.min_distance_m
+    g = goals.goal(0.45, 0.5, 0.0, 0.0, field)
+    assert g is not None
+    ang = math.atan2(0.5 - g[1], 0.45 - g[0])
+    at = (g[0] + 0.3 * math.cos(ang), g[1] + 0.3 * math.sin(ang))  # 0.3 m short of it
+    g2 = goals.goal(*at, 0.0, 2.5, field)  # a periodic re-choice (period_s = 2)
+    assert g2 is not None and (g2 == g) == hold
+    world.mark_free(np.flatnonzero(np.hypot(cx - g[0], cy - g[1]) <= goals.keep_m + 0.15),
+                    -3.0)
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    g3 = goals.goal(*at, 0.0, 5.0, field)
+    assert g3 is not None and math.hypot(g3[0] - g[0], g3[1] - g[1]) > goals.keep_m
+
+
 @pytest.mark.parametrize("blocked", [False, True])
 def test_a_stall_plans_a_maneuver_along_the_path_else_the_trail_recovery(blocked):
     """``maneuver``: a body stalled for the recovery's ``stall_s`` on a path gets a planned
@@ -245,13 +269,22 @@ def test_a_stall_plans_a_maneuver_along_the_path_else_the_trail_recovery(blocked
     assert 5.2 <= t <= 5.5
 
 
-def test_ban_s_reaches_the_frontier_goals():
+def test_ban_s_hold_near_and_stall_rad_reach_the_stack():
     course = load_course("maze-deadend")
     world = WorldModel(CFG, course.grid_geometry(CFG.grid.resolution_m, 0.5))
     for ban in (30.0, 10.0):
         stack, goals = build_explore_stack(CFG, world, ExploreSpecIn(ban_s=ban))
         try:
             assert goals.ban_s == ban
+        finally:
+            stack.close()
+    for hold, stall_rad in ((False, None), (True, 1.0)):
+        spec = ExploreSpecIn(hold_near=hold, recovery_stall_rad=stall_rad)
+        stack, goals = build_explore_stack(CFG, world, spec)
+        try:
+            assert goals.hold_near is hold
+            assert stack.recovery is not None
+            assert stack.recovery.params.stall_rad == stall_rad
         finally:
             stack.close()
 

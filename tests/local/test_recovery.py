@@ -108,8 +108,40 @@ def test_stall_after_a_recovery_waits_for_a_new_stall_window():
     assert rec.recoveries == 2
 
 
+@settings(max_examples=20, deadline=None)
+@given(turn=st.floats(2.4, 3.0), sign=st.sampled_from([-1.0, 1.0]),
+       yaw=st.floats(-math.pi, math.pi))
+def test_with_stall_rad_a_turn_toward_a_new_heading_is_progress(turn, sign, yaw):
+    # Drive 0.4 m, then turn in place at 0.6 rad/s for 4-5 s (through +-pi, either way):
+    # from 3.75 s into the turn the body has moved < stall_m over the 4 s window, a stall
+    # by position; the net turn over that window is >= 2.25 rad (oracle: rate x time), so
+    # with stall_rad = 1 it is progress. Turning to and fro (net ~0) stays a stall.
+    rate = 0.6
+    p0 = Pose2(0.0, 0.0, yaw)
+    for stall_rad in (1.0, None):
+        rec = TrailRecovery(RecoveryParams(stall_rad=stall_rad))
+        t, p, _ = _drive(rec, 0.2, 0.0, 2.0, 0.0, p0)
+        started = False
+        for _ in range(round(turn / rate / DT)):
+            started |= rec.update(t, p) is not None
+            p = _step(p, 0.0, sign * rate)
+            t += DT
+        assert started == (stall_rad is None), (turn, stall_rad)
+    dither = TrailRecovery(RecoveryParams(stall_rad=1.0))
+    t, p, _ = _drive(dither, 0.2, 0.0, 2.0, 0.0, p0)
+    started_at = None
+    for k in range(round(8.0 / DT)):  # +-0.6 rad/s, reversing every second
+        if dither.update(t, p) is not None:
+            started_at = t
+            break
+        p = _step(p, 0.0, 0.6 if (k * DT) % 2.0 < 1.0 else -0.6)
+        t += DT
+    assert started_at is not None and started_at <= 2.0 + 4.0 + 0.3
+
+
 @pytest.mark.parametrize("field,value", [("stall_s", 0.0), ("back_m", -1.0),
-                                         ("v_mps", math.nan), ("keep_m", 0.1)])
+                                         ("v_mps", math.nan), ("keep_m", 0.1),
+                                         ("stall_rad", 0.0), ("stall_rad", math.inf)])
 def test_bad_parameters_name_the_field(field, value):
     with pytest.raises(InputError, match=field):
         RecoveryParams(**{field: value})
