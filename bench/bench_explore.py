@@ -10,7 +10,8 @@ contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
-[--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--config FILE]
+[--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--ahead DEG|off]
+[--config FILE]
 [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
 [--min-distance M] [--wall-close M] [--switch R] [--ban S] [--[no-]ban-reached]
@@ -97,6 +98,7 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("recovery_give_up_s", args.give_up),
                               ("recovery_stall_rad", args.stall_rad),
                               ("hold_near", args.hold_near),
+                              ("ahead_deg", args.ahead),
                               ("inflation_m", args.inflation),
                               ("path_clearance_m", args.path_clearance),
                               ("path_clearance_cost", args.path_clearance_cost),
@@ -194,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.recovery_stall_rad (a net turn that is progress)")
     ap.add_argument("--hold-near", action=on_off, default=None,
                     help="ExploreSpecIn.hold_near (a goal nearer than min_distance is kept)")
+    ap.add_argument("--ahead", type=_or_off(float), default=None, metavar="DEG|off",
+                    help="ExploreSpecIn.ahead_deg (near frontiers ahead, pushed out)")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")
     ap.add_argument("--lean", action=on_off, default=None, help="ExploreSpecIn.sense_lean")
     ap.add_argument("--mid-arm", type=float, nargs=2, default=None,

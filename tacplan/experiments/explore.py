@@ -74,7 +74,7 @@ from tacplan.sim.course import Course, load_course
 from tacplan.sim.geometry import point_in_polygon
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.stack import ALGORITHMS, GlobalLayer, PlanWorker, Stack, TickResult, algorithm
-from tacplan.types import PlanStatus
+from tacplan.types import PlanStatus, wrap_angle
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +99,13 @@ class FrontierGoals:
     robot has come within ``params.min_distance_m`` of (straight line; no candidate then
     because it is that near, not yet ``reach_m``-reached) is kept while still a frontier:
     without it, the periodic re-choice between the two distances drops the goal ahead for
-    the best of the farther ones, often behind the body. Frontiers are searched at
+    the best of the farther ones, often behind the body. With ``ahead_rad`` (and the body's
+    ``heading_rad``), frontiers nearer than ``min_distance_m`` whose bearing lies within
+    ``ahead_rad`` of the heading are candidates too, each as the point ``min_distance_m``
+    out along its bearing (into the unknown beyond it, where the arm sweeping ahead of the
+    body will confirm the ground first): without it, a robot that has just reached its goal
+    at the edge of what it knows gets only farther frontiers, the nearest ones behind it,
+    and turns round in a lane instead of going on. Frontiers are searched at
     most every ``min_interval_s``. ``history`` keeps ``(t_s, x_m, y_m, score)`` of every
     choice.
     """
@@ -109,9 +115,10 @@ class FrontierGoals:
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 10.0,
                  min_interval_s: float = 0.5, commit: bool = False,
                  lift_bans: bool = False, ban_reached: bool = False,
-                 hold_near: bool = False) -> None:
+                 hold_near: bool = False, ahead_rad: float | None = None) -> None:
         self.world = world
         self.hold_near = hold_near
+        self.ahead_rad = ahead_rad
         self.ban_reached = ban_reached
         self.commit = commit
         self.lift_bans = lift_bans
@@ -204,10 +211,14 @@ class FrontierGoals:
             if found or params.clearance_m == 0.0:
                 break  # none with clearance: a tight spot; try the others before giving up
         self.last_frontiers = found
-        if not found:
+        ahead = self._near_ahead(state, field, x_m, y_m)
+        if not found and ahead is None:
             self._goal = None
             return
-        best = found[0]
+        best = found[0] if found else ahead
+        if ahead is not None and best is not None and ahead.score > best.score:
+            best = ahead
+        assert best is not None
         g = self._goal
         if keep and g is not None:
             if self.commit and self._still_frontier(state, g):
@@ -221,6 +232,33 @@ class FrontierGoals:
         self._goal = (best.x_m, best.y_m)
         self._chosen_s = t_s
         self.history.append((t_s, best.x_m, best.y_m, best.score))
+
+    def _banned(self, x_m: float, y_m: float) -> bool:
+        return any(math.hypot(x_m - bx, y_m - by) <= self.keep_m for bx, by, _ in self._bans)
+
+    def _near_ahead(self, state: np.ndarray, field: CostField, x_m: float, y_m: float
+                    ) -> Frontier | None:
+        """The best frontier nearer than ``min_distance_m`` within ``ahead_rad`` of the
+        heading, moved out to ``min_distance_m`` along its bearing (class doc); None when
+        off, without a heading, or when there is none (banned, or off the grid)."""
+        if self.ahead_rad is None or self.heading_rad is None:
+            return None
+        d_min = self.params.min_distance_m
+        g = self.world.geometry
+        every = find_frontiers(state, field, (x_m, y_m), replace(self.params, min_distance_m=0.0),
+                               heading_rad=self.heading_rad, origin_xy=self.origin_xy)
+        for f in every:  # best first
+            if f.distance_m >= d_min:
+                continue
+            bearing = math.atan2(f.y_m - y_m, f.x_m - x_m)
+            if abs(wrap_angle(bearing - self.heading_rad)) > self.ahead_rad:
+                continue
+            gx, gy = x_m + d_min * math.cos(bearing), y_m + d_min * math.sin(bearing)
+            if g.cell_of(gx, gy) is None or self._banned(f.x_m, f.y_m) or \
+                    self._banned(gx, gy):
+                continue
+            return replace(f, x_m=gx, y_m=gy)
+        return None
 
 
 #: The explore task's frontier scoring: FrontierParams' defaults with the turn cost
@@ -263,6 +301,7 @@ class ExploreSpecIn:
     recovery_give_up_s: float | None = 1.5  # a recovery making no progress this long ends
     recovery_stall_rad: float | None = None  # stall watch: a net turn this large is progress
     hold_near: bool = False  # FrontierGoals: a goal nearer than min_distance_m is kept
+    ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -303,6 +342,12 @@ class ExploreSpecIn:
                              "is the body guard on touched cells only, without sensing)")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InputError(f"time_limit_s {self.time_limit_s}: must be > 0")
+        if self.recovery_stall_rad is not None and not (
+                math.isfinite(self.recovery_stall_rad) and self.recovery_stall_rad > 0):
+            raise InputError(f"recovery_stall_rad {self.recovery_stall_rad}: must be > 0 (rad)")
+        if self.ahead_deg is not None and not (math.isfinite(self.ahead_deg) and
+                                               0 < self.ahead_deg <= 180):
+            raise InputError(f"ahead_deg {self.ahead_deg}: must be in (0, 180]")
         if self.guard_turn_hold is not None and not (math.isfinite(self.guard_turn_hold) and
                                                      self.guard_turn_hold > 0):
             raise InputError(f"guard_turn_hold {self.guard_turn_hold}: must be > 0 (s)")
@@ -471,6 +516,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                           switch_ratio=spec.switch_ratio, ban_s=spec.ban_s,
                           ban_reached=spec.ban_reached, commit=spec.commit,
                           hold_near=spec.hold_near,
+                          ahead_rad=None if spec.ahead_deg is None else
+                          math.radians(spec.ahead_deg),
                           lift_bans=spec.lift_bans)
     worker = PlanWorker("deferred", lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,

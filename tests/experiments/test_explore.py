@@ -20,6 +20,7 @@ from tacplan.experiments.explore import (
 )
 from tacplan.local.guidance import PathGuide
 from tacplan.maps.grid import GridGeometry
+from tacplan.maps.occupancy import FREE, OCCUPIED
 from tacplan.maps.world import WorldModel
 from tacplan.planners.costs import CostField, CostParams
 from tacplan.sim.course import load_course
@@ -67,6 +68,13 @@ def test_spec_check():
         with pytest.raises(InputError, match="ban_s"):
             ExploreSpecIn(ban_s=bad).check()
     ExploreSpecIn(ban_s=0.0).check()
+    for bad in (0.0, -1.0, 181.0, math.nan):
+        with pytest.raises(InputError, match="ahead_deg"):
+            ExploreSpecIn(ahead_deg=bad).check()
+    for bad in (0.0, math.inf):
+        with pytest.raises(InputError, match="recovery_stall_rad"):
+            ExploreSpecIn(recovery_stall_rad=bad).check()
+    ExploreSpecIn(ahead_deg=180.0, recovery_stall_rad=1.0, hold_near=True).check()
     with pytest.raises(InputError, match="egress"):
         run_explore(ExploreSpecIn(course="figure8"), CFG)
 
@@ -223,6 +231,40 @@ def test_a_goal_nearer_than_min_distance_is_held_with_hold_near(hold):
                       params=CostParams(inflation_m=0.16))
     g3 = goals.goal(*at, 0.0, 5.0, field)
     assert g3 is not None and math.hypot(g3[0] - g[0], g3[1] - g[1]) > goals.keep_m
+
+
+@pytest.mark.parametrize("heading", [0.0, math.pi])
+def test_near_frontiers_ahead_are_pushed_out_to_min_distance_with_ahead_rad(heading):
+    """0.1 m from the east edge of the known patch: the east frontier is nearer than
+    ``min_distance_m``, so no candidate without ``ahead_rad``; with it, facing east, the goal
+    is the point ``min_distance_m`` out along the bearing to it (beyond the frontier, in the
+    unknown); facing west the same frontier is behind and not taken."""
+    world, _, _ = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    here = (1.5, 0.5)
+    plain = FrontierGoals(world)
+    ahead = FrontierGoals(world, ahead_rad=math.radians(80.0))  # its targets lie at +-65 deg
+    d_min = ahead.params.min_distance_m
+    for goals in (plain, ahead):
+        goals.heading_rad = heading
+    g_plain = plain.goal(*here, 0.0, 0.0, field)
+    g = ahead.goal(*here, 0.0, 0.0, field)
+    assert g_plain is not None and g is not None
+    state = world.occupancy.state()
+    geo = world.geometry
+
+    def unknown(p):
+        ix, iy = geo.world_to_cell(np.array([p[0]]), np.array([p[1]]))
+        return state[int(iy[0]), int(ix[0])] not in (FREE, OCCUPIED)
+
+    assert not unknown(g_plain)  # a frontier cell, min_distance_m or more (path) away
+    if heading == 0.0:
+        assert math.hypot(g[0] - here[0], g[1] - here[1]) == pytest.approx(d_min)
+        assert abs(math.atan2(g[1] - here[1], g[0] - here[0])) <= math.radians(80.0)
+        assert g[0] > 1.6 and unknown(g)  # past the patch's east edge
+    else:
+        assert g == g_plain
 
 
 @pytest.mark.parametrize("blocked", [False, True])
