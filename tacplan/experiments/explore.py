@@ -68,6 +68,7 @@ from tacplan.planners.frontiers import (
     distance_field,
     find_frontiers,
     frontier_mask,
+    known_window,
     reachable_gain,
 )
 from tacplan.sim.course import Course, load_course
@@ -198,8 +199,11 @@ class FrontierGoals:
         self._bans = [b for b in self._bans if b[2] > t_s]
         state = self.world.occupancy.state()
         found: list[Frontier] = []
+        geo = field.geometry  # the path distances, searched once for every call below
+        win = known_window(state, geo, (x_m, y_m), self.params.reach_m + 2 * geo.resolution_m)
+        dist = distance_field(field, (x_m, y_m), window=win)
         for params in (self.params, replace(self.params, clearance_m=0.0)):
-            every = find_frontiers(state, field, (x_m, y_m), params,
+            every = find_frontiers(state, field, (x_m, y_m), params, distance=dist,
                                    heading_rad=self.heading_rad, origin_xy=self.origin_xy)
             found = [f for f in every
                      if all(math.hypot(f.x_m - bx, f.y_m - by) > self.keep_m
@@ -211,7 +215,7 @@ class FrontierGoals:
             if found or params.clearance_m == 0.0:
                 break  # none with clearance: a tight spot; try the others before giving up
         self.last_frontiers = found
-        ahead = self._near_ahead(state, field, x_m, y_m)
+        ahead = self._near_ahead(state, field, x_m, y_m, dist)
         if not found and ahead is None:
             self._goal = None
             return
@@ -236,8 +240,8 @@ class FrontierGoals:
     def _banned(self, x_m: float, y_m: float) -> bool:
         return any(math.hypot(x_m - bx, y_m - by) <= self.keep_m for bx, by, _ in self._bans)
 
-    def _near_ahead(self, state: np.ndarray, field: CostField, x_m: float, y_m: float
-                    ) -> Frontier | None:
+    def _near_ahead(self, state: np.ndarray, field: CostField, x_m: float, y_m: float,
+                    dist: np.ndarray) -> Frontier | None:
         """The best frontier nearer than ``min_distance_m`` within ``ahead_rad`` of the
         heading, moved out to ``min_distance_m`` along its bearing (class doc); None when
         off, without a heading, or when there is none (banned, or off the grid)."""
@@ -246,7 +250,8 @@ class FrontierGoals:
         d_min = self.params.min_distance_m
         g = self.world.geometry
         every = find_frontiers(state, field, (x_m, y_m), replace(self.params, min_distance_m=0.0),
-                               heading_rad=self.heading_rad, origin_xy=self.origin_xy)
+                               distance=dist, heading_rad=self.heading_rad,
+                               origin_xy=self.origin_xy)
         for f in every:  # best first
             if f.distance_m >= d_min:
                 continue
