@@ -103,7 +103,8 @@ class FrontierGoals:
     the best of the farther ones, often behind the body. With ``ahead_rad`` (and the body's
     ``heading_rad``), frontiers nearer than ``min_distance_m`` whose bearing lies within
     ``ahead_rad`` of the heading are candidates too, each as the point ``min_distance_m``
-    out along its bearing (into the unknown beyond it, where the arm sweeping ahead of the
+    out along its bearing if that point keeps ``params.clearance_m`` from every OCCUPIED
+    cell (into the unknown beyond it, where the arm sweeping ahead of the
     body will confirm the ground first): without it, a robot that has just reached its goal
     at the edge of what it knows gets only farther frontiers, the nearest ones behind it,
     and turns round in a lane instead of going on. Frontiers are searched at
@@ -260,10 +261,22 @@ class FrontierGoals:
                 continue
             gx, gy = x_m + d_min * math.cos(bearing), y_m + d_min * math.sin(bearing)
             if g.cell_of(gx, gy) is None or self._banned(f.x_m, f.y_m) or \
-                    self._banned(gx, gy):
+                    self._banned(gx, gy) or not self._clear(state, gx, gy):
                 continue
             return replace(f, x_m=gx, y_m=gy)
         return None
+
+    def _clear(self, state: np.ndarray, x_m: float, y_m: float) -> bool:
+        """Whether no OCCUPIED cell lies within ``params.clearance_m`` of ``(x, y)``
+        (centre to centre, as for frontier targets)."""
+        g = self.world.geometry
+        ix, iy = g.world_to_cell(np.array([x_m]), np.array([y_m]))
+        ix, iy = int(ix[0]), int(iy[0])
+        r = self.params.clearance_m / g.resolution_m
+        k = math.ceil(r)
+        y0, x0 = max(iy - k, 0), max(ix - k, 0)
+        jy, jx = np.nonzero(state[y0:iy + k + 1, x0:ix + k + 1] == OCCUPIED)
+        return not bool((((jx + x0 - ix) ** 2 + (jy + y0 - iy) ** 2) <= r * r).any())
 
 
 #: The explore task's frontier scoring: FrontierParams' defaults with the turn cost
