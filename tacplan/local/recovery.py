@@ -135,7 +135,8 @@ class TrailRecovery:
             return False  # not watched long enough yet
         if p.stall_rad is not None and abs(h[-1][3] - h[0][3]) >= p.stall_rad:
             return False  # turning toward a new heading
-        return max(math.hypot(px - x, py - y) for _, px, py, _ in h) < p.stall_m
+        # oldest first: a moving body's is the farthest, and ends the scan at once
+        return all(math.hypot(px - x, py - y) < p.stall_m for _, px, py, _ in h)
 
     def update(self, t_s: float, pose: Pose2) -> tuple[float, float] | None:
         """The ``(v, ω)`` to send instead of the stack's command at ``t_s`` (None: the

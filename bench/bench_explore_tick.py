@@ -1,0 +1,177 @@
+"""What an explore trial costs per tick, and which parts make the slow ticks.
+
+One explore trial on the simulator (default: dogleg-rubble, seed 4, indoor, the explore
+defaults of ``ExploreSpecIn``), deterministic plan worker. Measured, per tick:
+
+- ``tick``: ``TickResult.duration_ns`` (measured inside ``Stack.tick``);
+- inside it, the time in ``BodyGuard.turn_room`` (room to turn's search) and in
+  ``MidArmLocator.add`` (the mid-arm corner triangulation), summed per tick;
+- after it, on the same thread: ``Stack.plan_between_ticks`` (goal choice, field refresh,
+  planner update and — deferred worker — the plan), and inside that ``FrontierGoals._choose``.
+
+Printed: the distributions (p50, p99, max, ms) of each, the share of ticks over 2 ms (issue 5's
+full-tick p99 target) and of those, how many ran a room-to-turn search or a mid-arm sample;
+and, side by side on the same maps (every ``--every``-th frontier choice of the trial, each
+repeated ``--reps`` times, fastest kept; the robot positions and cost fields of those
+choices on the trial's final map), ``FrontierGoals._choose`` as configured against
+the same with the near-ahead candidates on (``ahead_rad`` 60°) — the ratio is what that
+option would add.
+
+Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (≈ 1 min
+alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from tacplan.config import DEFAULT
+from tacplan.experiments import explore as ex
+from tacplan.local.body_guard import BodyGuard
+from tacplan.maps.mid_arm import MidArmLocator
+from tacplan.stack import Stack
+
+
+class _Timer:
+    """Wraps ``cls.name`` to add its wall time to ``self.ns`` (reset by the caller)."""
+
+    def __init__(self, cls, name: str) -> None:
+        self.cls, self.name = cls, name
+        self.orig = getattr(cls, name)
+        self.ns = 0
+        self.calls = 0
+        orig = self.orig
+
+        def timed(*a, **k):
+            t0 = time.perf_counter_ns()
+            try:
+                return orig(*a, **k)
+            finally:
+                self.ns += time.perf_counter_ns() - t0
+                self.calls += 1
+
+        setattr(cls, name, timed)
+
+    def take(self) -> tuple[int, int]:
+        ns, calls = self.ns, self.calls
+        self.ns = self.calls = 0
+        return ns, calls
+
+    def restore(self) -> None:
+        setattr(self.cls, self.name, self.orig)
+
+
+def _q(a, ms: bool = True) -> str:
+    a = np.asarray(a, dtype=np.float64) / (1e6 if ms else 1.0)
+    if a.size == 0:
+        return "—"
+    return (f"p50 {np.percentile(a, 50):7.3f}  p99 {np.percentile(a, 99):7.3f}  "
+            f"max {a.max():7.2f}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--course", default="dogleg-rubble")
+    ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--every", type=int, default=5, help="time every N-th frontier choice")
+    ap.add_argument("--reps", type=int, default=5)
+    args = ap.parse_args()
+
+    room = _Timer(BodyGuard, "turn_room")
+    mid = _Timer(MidArmLocator, "add")
+    between = _Timer(Stack, "plan_between_ticks")
+    choose = _Timer(ex.FrontierGoals, "_choose")
+    ticks, rooms, mids, betw, chooses = [], [], [], [], []
+    samples: list[tuple] = []  # (x, y, t, field, heading) of every --every-th choice
+    last: dict = {}
+    orig_build = ex.build_explore_stack
+
+    def build(config, world, spec):
+        stack, goals = orig_build(config, world, spec)
+        last["goals"] = goals
+        inner = goals._choose  # the timed wrapper: keep the arguments of some choices
+
+        def keep(x_m, y_m, t_s, field, keep):
+            last["n"] = last.get("n", 0) + 1
+            if last["n"] % args.every == 0:
+                samples.append((x_m, y_m, t_s, field, goals.heading_rad))
+            return inner(x_m, y_m, t_s, field, keep)
+
+        goals._choose = keep
+        return stack, goals
+
+    ex.build_explore_stack = build
+
+    def on_tick(res) -> None:
+        # the previous tick's off-tick work ran just before this tick
+        b, _ = between.take()
+        c, _ = choose.take()
+        if ticks:
+            betw.append(b)
+            chooses.append(c)
+        ticks.append(res.duration_ns)
+        rooms.append(room.take())
+        mids.append(mid.take())
+
+    t0 = time.perf_counter()
+    try:
+        res = ex.run_explore(ex.ExploreSpecIn(course=args.course, seed=args.seed), DEFAULT,
+                             on_tick=on_tick)
+    finally:
+        ex.build_explore_stack = orig_build
+        for t in (room, mid, between, choose):
+            t.restore()
+    wall = time.perf_counter() - t0
+    ticks_a = np.array(ticks)
+    room_ns = np.array([r[0] for r in rooms])
+    room_calls = np.array([r[1] for r in rooms])
+    mid_ns = np.array([m[0] for m in mids])
+    mid_calls = np.array([m[1] for m in mids])
+    print(f"{args.course} seed {args.seed}: {res.end} at {res.metrics.time_to_egress_s} s "
+          f"simulated, {len(ticks)} ticks, {wall:.1f} s wall")
+    print(f"tick (inside Stack.tick)         {_q(ticks_a)} ms")
+    print(f"  with a room-to-turn search     {_q(ticks_a[room_calls > 0])} ms "
+          f"({int((room_calls > 0).sum())} ticks)")
+    print(f"  with a mid-arm sample          {_q(ticks_a[mid_calls > 0])} ms "
+          f"({int((mid_calls > 0).sum())} ticks)")
+    rest = (room_calls == 0) & (mid_calls == 0)
+    print(f"  with neither                   {_q(ticks_a[rest])} ms")
+    print(f"  room-to-turn search itself     {_q(room_ns[room_calls > 0])} ms")
+    print(f"  mid-arm triangulation itself   {_q(mid_ns[mid_calls > 0])} ms")
+    slow = ticks_a > 2e6
+    print(f"ticks over 2 ms: {int(slow.sum())} of {len(ticks)} "
+          f"({100 * slow.mean():.2f} %); of them {int((slow & (room_calls > 0)).sum())} "
+          f"with a room search, {int((slow & (mid_calls > 0)).sum())} with a mid-arm sample")
+    b = np.array(betw)
+    c = np.array(chooses)
+    print(f"between ticks (same thread)      {_q(b)} ms")
+    print(f"  frontier choice (_choose)      {_q(c[c > 0])} ms ({int((c > 0).sum())} choices)")
+
+    goals = last["goals"]
+    plain, ahead = [], []
+    for x, y, t, field, heading in samples:  # on the final map: the world is read live
+        for rad, out in ((None, plain), (math.radians(60.0), ahead)):
+            best = math.inf
+            for _ in range(args.reps):
+                goals.ahead_rad = rad
+                goals.heading_rad = heading
+                t1 = time.perf_counter_ns()
+                ex.FrontierGoals._choose(goals, x, y, t, field, keep=False)
+                best = min(best, time.perf_counter_ns() - t1)
+            out.append(best)
+    if plain:
+        p, a = np.array(plain), np.array(ahead)
+        print(f"frontier choice on {len(p)} of the trial's maps (fastest of {args.reps}; the "
+              f"final map state, the trial's robot positions):")
+        print(f"  as configured                  {_q(p)} ms")
+        print(f"  with near-ahead candidates     {_q(a)} ms")
+        print(f"  ratio ahead / configured       median {np.median(a / p):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
