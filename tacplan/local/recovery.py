@@ -26,6 +26,9 @@ is the trail recovery as it was then, overriding the guards — the guarded one 
 
 - checking the way back against touched cells and stopping when it meets one: room-clutter
   seeds 0–3 2/4 → 1/4 (the stalls became ``stuck``);
+- counting a net turn of ≥ 1 rad over the stall window as progress (``stall_rad``; 7 of 23
+  recoveries traced on the dog-leg started during such a turn toward the goal): explore
+  defaults otherwise, 7 trials gained and 5 lost of 100 (docs/explore.md), off;
 - *rewinding* the trail as poses with unwrapped heading (turns in place undone the way they
   were made, so the swept area is the one swept then): seeds 0–19 maze-deadend 15/20 (this
   16/20), room-clutter 10/20 (9/20), dogleg-rubble 0/8 on seeds 0–2, 10–14 (this 3/8
