@@ -17,8 +17,8 @@ choices on the trial's final map), ``FrontierGoals._choose`` as configured again
 the same with the near-ahead candidates on (``ahead_rad`` 60°) — the ratio is what that
 option would add.
 
-Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (≈ 1 min
-alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
+Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (10–20 s
+per trial alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
 """
 
 from __future__ import annotations

@@ -206,9 +206,7 @@ class FrontierGoals:
         for params in (self.params, replace(self.params, clearance_m=0.0)):
             every = find_frontiers(state, field, (x_m, y_m), params, distance=dist,
                                    heading_rad=self.heading_rad, origin_xy=self.origin_xy)
-            found = [f for f in every
-                     if all(math.hypot(f.x_m - bx, f.y_m - by) > self.keep_m
-                            for bx, by, _ in self._bans)]
+            found = [f for f in every if not self._banned(f.x_m, f.y_m)]
             if not found and every and self.lift_bans:
                 self._bans = []  # all banned: take them back rather than have no goal
                 self.bans_lifted += 1
@@ -217,13 +215,11 @@ class FrontierGoals:
                 break  # none with clearance: a tight spot; try the others before giving up
         self.last_frontiers = found
         ahead = self._near_ahead(state, field, x_m, y_m, dist)
-        if not found and ahead is None:
+        tops = found[:1] + ([ahead] if ahead is not None else [])
+        if not tops:
             self._goal = None
             return
-        best = found[0] if found else ahead
-        if ahead is not None and best is not None and ahead.score > best.score:
-            best = ahead
-        assert best is not None
+        best = max(tops, key=lambda f: f.score)  # a tie: the farther one
         g = self._goal
         if keep and g is not None:
             if self.commit and self._still_frontier(state, g):
@@ -239,6 +235,7 @@ class FrontierGoals:
         self.history.append((t_s, best.x_m, best.y_m, best.score))
 
     def _banned(self, x_m: float, y_m: float) -> bool:
+        """Whether ``(x, y)`` lies within ``keep_m`` of a banned goal."""
         return any(math.hypot(x_m - bx, y_m - by) <= self.keep_m for bx, by, _ in self._bans)
 
     def _near_ahead(self, state: np.ndarray, field: CostField, x_m: float, y_m: float,
