@@ -15,7 +15,10 @@ and, side by side on the same maps (every ``--every``-th frontier choice of the 
 repeated ``--reps`` times, fastest kept; the robot positions and cost fields of those
 choices on the trial's final map), ``FrontierGoals._choose`` as configured against
 the same with the near-ahead candidates on (``ahead_rad`` 60°) — the ratio is what that
-option would add.
+option would add; and ``BodyGuard.sweep`` (touched and unconfirmed cells only) against the
+dense formulation it replaced (every cell of the window against every pose) on the same
+recorded calls (every ``--every-sweep``-th, with the log-odds of its time), both asserted to
+give the same check.
 
 Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (10–20 s
 per trial alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
@@ -28,10 +31,11 @@ import math
 import time
 
 import numpy as np
+from scipy import ndimage
 
 from tacplan.config import DEFAULT
 from tacplan.experiments import explore as ex
-from tacplan.local.body_guard import BodyGuard
+from tacplan.local.body_guard import BodyGuard, SweptCheck
 from tacplan.maps.mid_arm import MidArmLocator
 from tacplan.stack import Stack
 
@@ -65,6 +69,64 @@ class _Timer:
         setattr(self.cls, self.name, self.orig)
 
 
+def _sweep_dense(guard: BodyGuard, pose, px, py, pth) -> SweptCheck:
+    """``BodyGuard.sweep`` as it was before 2026-12-21: every cell of the window tested
+    against every pose (the grow kernel renamed: it used to shadow the offsets)."""
+    g = guard.world.geometry
+    p = guard.params
+    reach = guard.radius_m + g.resolution_m + p.grow_m
+    x0, x1 = min(px.min(), pose.x_m) - reach, max(px.max(), pose.x_m) + reach
+    y0, y1 = min(py.min(), pose.y_m) - reach, max(py.max(), pose.y_m) + reach
+    ix0, iy0 = g.world_to_cell(np.array([x0]), np.array([y0]))
+    ix1, iy1 = g.world_to_cell(np.array([x1]), np.array([y1]))
+    jx = np.arange(int(ix0[0]), int(ix1[0]) + 1)
+    jy = np.arange(int(iy0[0]), int(iy1[0]) + 1)
+    cx, cy = g.cell_centre(jx, jy)
+    gx, gy = np.meshgrid(cx, cy)
+    c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    dx, dy = gx - pose.x_m, gy - pose.y_m
+    here = (np.abs(dx * c0 + dy * s0) <= guard.hl) & (np.abs(-dx * s0 + dy * c0) <= guard.hw)
+    cs, sn = np.cos(pth)[:, None, None], np.sin(pth)[:, None, None]
+    ddx, ddy = gx[None] - px[:, None, None], gy[None] - py[:, None, None]
+    inside = ((np.abs(ddx * cs + ddy * sn) <= guard.hl) &
+              (np.abs(-ddx * sn + ddy * cs) <= guard.hw)).any(axis=0)
+    swept = inside & ~here
+    if not swept.any():
+        return SweptCheck(0, 0, np.empty((0, 2)))
+    occ = guard.world.occupancy
+    lo = occ.window(jy, jx)
+    touched = lo > occ.l_occupied
+    if p.grow_m > 0 and touched.any():
+        r = p.grow_m / g.resolution_m
+        k = math.floor(r)
+        ky, kx = np.mgrid[-k:k + 1, -k:k + 1]
+        near = ndimage.binary_dilation(touched, structure=kx ** 2 + ky ** 2 <= r * r)
+        touched = touched | (near & (lo >= occ.l_free))
+    occupied = swept & touched
+    side = 0.0
+    n_occ = int(np.count_nonzero(occupied))
+    if n_occ:
+        side = float(np.mean(-dx[occupied] * s0 + dy[occupied] * c0))
+    unknown = swept & (lo >= occ.l_free) & ~occupied
+    blind = 0
+    if unknown.any():
+        mx = pose.x_m + c0 * guard.mount_xy_m[0] - s0 * guard.mount_xy_m[1]
+        my = pose.y_m + s0 * guard.mount_xy_m[0] + c0 * guard.mount_xy_m[1]
+        ex_, ey = gx - mx, gy - my
+        b = (np.arctan2(ey, ex_) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+        ok = (np.hypot(ex_, ey) <= guard.reach_m) & (np.abs(b) <= guard.joint_limit_rad)
+        blind = int(np.count_nonzero(unknown & ~ok))
+        unknown &= ok
+    return SweptCheck(n_occ, int(np.count_nonzero(unknown)),
+                      np.column_stack([gx[unknown], gy[unknown]]), blind, side)
+
+
+def _same(a: SweptCheck, b: SweptCheck) -> bool:
+    return (a.occupied, a.unknown, a.blind) == (b.occupied, b.unknown, b.blind) and \
+        math.isclose(a.occupied_side_m, b.occupied_side_m, abs_tol=1e-12) and \
+        np.array_equal(a.unknown_xy, b.unknown_xy)
+
+
 def _q(a, ms: bool = True) -> str:
     a = np.asarray(a, dtype=np.float64) / (1e6 if ms else 1.0)
     if a.size == 0:
@@ -79,6 +141,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--every", type=int, default=5, help="time every N-th frontier choice")
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--every-sweep", type=int, default=50,
+                    help="record every N-th swept check for the side-by-side")
     args = ap.parse_args()
 
     room = _Timer(BodyGuard, "turn_room")
@@ -86,6 +150,19 @@ def main() -> int:
     between = _Timer(Stack, "plan_between_ticks")
     choose = _Timer(ex.FrontierGoals, "_choose")
     ticks, rooms, mids, betw, chooses = [], [], [], [], []
+    sweeps: list[tuple] = []  # (guard, pose, px, py, pth, log-odds) of recorded checks
+    orig_sweep = BodyGuard.sweep
+
+    n_sweeps = [0]
+
+    def record_sweep(guard, pose, px, py, pth):
+        n_sweeps[0] += 1
+        if n_sweeps[0] % args.every_sweep == 0:
+            sweeps.append((guard, pose, px.copy(), py.copy(), pth.copy(),
+                           guard.world.occupancy.logodds.copy()))
+        return orig_sweep(guard, pose, px, py, pth)
+
+    BodyGuard.sweep = record_sweep
     samples: list[tuple] = []  # (x, y, t, field, heading) of every --every-th choice
     last: dict = {}
     orig_build = ex.build_explore_stack
@@ -125,6 +202,7 @@ def main() -> int:
         ex.build_explore_stack = orig_build
         for t in (room, mid, between, choose):
             t.restore()
+        BodyGuard.sweep = orig_sweep
     wall = time.perf_counter() - t0
     ticks_a = np.array(ticks)
     room_ns = np.array([r[0] for r in rooms])
@@ -150,6 +228,35 @@ def main() -> int:
     c = np.array(chooses)
     print(f"between ticks (same thread)      {_q(b)} ms")
     print(f"  frontier choice (_choose)      {_q(c[c > 0])} ms ({int((c > 0).sum())} choices)")
+
+    if sweeps:
+        fast, dense = [], []
+        for guard, pose, px, py, pth, lo in sweeps:
+            occ = guard.world.occupancy
+            now = occ.logodds.copy()
+            occ.logodds[...] = lo
+            try:
+                a = guard.sweep(pose, px, py, pth)
+                b = _sweep_dense(guard, pose, px, py, pth)
+                assert _same(a, b), (a, b)
+                for dense_form, out in ((False, fast), (True, dense)):
+                    best = math.inf
+                    for _ in range(args.reps):
+                        t1 = time.perf_counter_ns()
+                        if dense_form:
+                            _sweep_dense(guard, pose, px, py, pth)
+                        else:
+                            guard.sweep(pose, px, py, pth)
+                        best = min(best, time.perf_counter_ns() - t1)
+                    out.append(best)
+            finally:
+                occ.logodds[...] = now
+        f, d = np.array(fast), np.array(dense)
+        print(f"swept check on {len(f)} recorded calls (fastest of {args.reps}; identical "
+              f"results asserted):")
+        print(f"  touched and unconfirmed cells  {_q(f)} ms")
+        print(f"  every cell (before)            {_q(d)} ms")
+        print(f"  ratio dense / sparse           median {np.median(d / f):.2f}")
 
     goals = last["goals"]
     plain, ahead = [], []

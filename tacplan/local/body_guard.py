@@ -218,27 +218,31 @@ class BodyGuard:
         jx = np.arange(int(ix0[0]), int(ix1[0]) + 1)
         jy = np.arange(int(iy0[0]), int(iy1[0]) + 1)
         cx, cy = g.cell_centre(jx, jy)
-        gx, gy = np.meshgrid(cx, cy)  # [row, col]
-        # inside the grown box at the current pose: not swept by the motion
-        c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        dx, dy = gx - pose.x_m, gy - pose.y_m
-        here = (np.abs(dx * c0 + dy * s0) <= self.hl) & (np.abs(-dx * s0 + dy * c0) <= self.hw)
-        cs, sn = np.cos(pth)[:, None, None], np.sin(pth)[:, None, None]
-        ddx, ddy = gx[None] - px[:, None, None], gy[None] - py[:, None, None]
-        inside = ((np.abs(ddx * cs + ddy * sn) <= self.hl) &
-                  (np.abs(-ddx * sn + ddy * cs) <= self.hw)).any(axis=0)
-        swept = inside & ~here
-        if not swept.any():
-            return SweptCheck(0, 0, np.empty((0, 2)))
         occ = self.world.occupancy
-        lo = occ.window(jy, jx)  # off the grid: log-odds 0, unknown
+        lo = occ.window(jy, jx)  # [row, col]; off the grid: log-odds 0, unknown
         touched = lo > occ.l_occupied
         if p.grow_m > 0 and touched.any():  # unknown ground next to a contact: the obstacle
             r = p.grow_m / g.resolution_m
             k = math.floor(r)
-            dy, dx = np.mgrid[-k:k + 1, -k:k + 1]
-            near = ndimage.binary_dilation(touched, structure=dx ** 2 + dy ** 2 <= r * r)
+            ky, kx = np.mgrid[-k:k + 1, -k:k + 1]
+            near = ndimage.binary_dilation(touched, structure=kx ** 2 + ky ** 2 <= r * r)
             touched = touched | (near & (lo >= occ.l_free))
+        # only touched and unconfirmed cells can count: confirmed-free ones (most of a
+        # window on explored ground) are left out of the pose-by-cell test
+        rows, cols = np.nonzero(touched | (lo >= occ.l_free))
+        if rows.size == 0:
+            return SweptCheck(0, 0, np.empty((0, 2)))
+        gx, gy = cx[cols], cy[rows]  # row-major, as the window
+        touched, lo = touched[rows, cols], lo[rows, cols]
+        # inside the grown box at the current pose: not swept by the motion
+        c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        dx, dy = gx - pose.x_m, gy - pose.y_m
+        here = (np.abs(dx * c0 + dy * s0) <= self.hl) & (np.abs(-dx * s0 + dy * c0) <= self.hw)
+        cs, sn = np.cos(pth)[:, None], np.sin(pth)[:, None]
+        ddx, ddy = gx[None] - px[:, None], gy[None] - py[:, None]
+        inside = ((np.abs(ddx * cs + ddy * sn) <= self.hl) &
+                  (np.abs(-ddx * sn + ddy * cs) <= self.hw)).any(axis=0)
+        swept = inside & ~here
         occupied = swept & touched
         side = 0.0
         n_occ = int(np.count_nonzero(occupied))

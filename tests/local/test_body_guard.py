@@ -169,6 +169,55 @@ def test_blind_cells_of_a_motion_match_brute_force(v, w, yaw, trail_m):
     assert guard.check(pose, v, w).blind == _oracle_blind(guard, pose, v, w)
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-0.3, 0.3), st.floats(-1.2, 1.2), st.floats(-math.pi, math.pi),
+       st.sampled_from([0.0, 0.05]), st.floats(0.0, 0.6),
+       st.lists(st.tuples(st.floats(-0.7, 0.7), st.floats(-0.7, 0.7)), max_size=10))
+def test_every_field_of_the_swept_check_matches_brute_force(v, w, yaw, grow, trail_m,
+                                                             points):
+    """Known ground (a trail), unknown ground and contacts mixed, with and without grown
+    contacts: occupied, unknown, the unknown cells' centres, blind and the occupied side
+    of :meth:`BodyGuard.check`, against every cell of the grid pose by pose."""
+    guard = _guard(GuardParams(grow_m=grow))
+    pose = _trail(guard, yaw, trail_m)
+    if points:
+        xs, ys = np.array(points).T
+        for _ in range(2):
+            guard.world.add_contact_points(0.0, xs, ys)
+    c = guard.check(pose, v, w)
+    g = guard.world.geometry
+    occ = guard.world.occupancy
+    jy, jx = np.mgrid[:g.ny, :g.nx]
+    jy, jx = jy.ravel(), jx.ravel()
+    cx, cy = g.cell_centre(jx, jy)
+    lo = occ.logodds[jy, jx]
+    touched = lo > occ.l_occupied
+    if grow > 0 and touched.any():  # unconfirmed cells within grow of a contact
+        tx, ty = cx[touched], cy[touched]
+        d2 = ((cx[:, None] - tx[None]) ** 2 + (cy[:, None] - ty[None]) ** 2).min(axis=1)
+        touched |= (d2 <= grow ** 2 + 1e-12) & (lo >= occ.l_free)
+    swept = _swept(guard, pose, v, w, cx, cy)
+    occupied = swept & touched
+    unknown = swept & (lo >= occ.l_free) & ~occupied
+    c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    mx = pose.x_m + c0 * guard.mount_xy_m[0] - s0 * guard.mount_xy_m[1]
+    my = pose.y_m + s0 * guard.mount_xy_m[0] + c0 * guard.mount_xy_m[1]
+    bearing = (np.arctan2(cy - my, cx - mx) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+    reach = (np.hypot(cx - mx, cy - my) <= guard.reach_m) & \
+        (np.abs(bearing) <= guard.joint_limit_rad)
+    assert c.occupied == int(occupied.sum())
+    assert c.unknown == int((unknown & reach).sum())
+    assert c.blind == int((unknown & ~reach).sum())
+    want = np.column_stack([cx[unknown & reach], cy[unknown & reach]])
+    got = np.asarray(c.unknown_xy).reshape(-1, 2)
+    assert sorted(map(tuple, np.round(got, 9))) == sorted(map(tuple, np.round(want, 9)))
+    if occupied.any():
+        lateral = -(cx[occupied] - pose.x_m) * s0 + (cy[occupied] - pose.y_m) * c0
+        assert c.occupied_side_m == pytest.approx(float(lateral.mean()), abs=1e-9)
+    else:
+        assert c.occupied_side_m == 0.0
+
+
 def test_reversing_goes_only_over_ground_the_body_has_stood_on():
     guard = _guard(GuardParams(reverse_blind_cells=3))
     pose = _trail(guard, 0.0, 0.6)
