@@ -504,7 +504,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     With the stuck rule fixed, seeds 0–5: that set plus the recovery 2/6, 2/5, —; plus the
     touch guard 4/6, 3/6, 2/6; plus the body guard instead (the defaults) **4/6, 4/6, 3/6**;
     plus ``blind_cells = 6`` 2/5 on the maze (seeds 0–12: 8/13 against 11/13; room seeds
-    0–9 4/10 against 5/10); ``grow_m = 0.06``: room seeds 0–9 5/10 (the same). Those
+    0–9 4/10 against 5/10); ``grow_m = 0.06``: room seeds 0–9 5/10 (the same; but until
+    2026-12-21 a swept grown contact raised in the guard, so that tick failed closed — not a
+    measurement of the rule). Those
     defaults on seeds 0–19: 9/20, 16/20, 5/20 with 9, 4, 10 body collisions; of the 8
     collisions on room and dog-leg seeds 0–9, 4 came in the (then unguarded) trail
     recovery and 2 in pivot back-offs reversing over never-touched ground. Guarding those
