@@ -31,7 +31,6 @@ import math
 import time
 
 import numpy as np
-from scipy import ndimage
 
 from tacplan.config import DEFAULT
 from tacplan.experiments import explore as ex
@@ -71,54 +70,10 @@ class _Timer:
 
 def _sweep_dense(guard: BodyGuard, pose, px, py, pth) -> SweptCheck:
     """``BodyGuard.sweep`` as it was before 2026-12-21: every cell of the window tested
-    against every pose (the grow kernel renamed: it used to shadow the offsets)."""
-    g = guard.world.geometry
-    p = guard.params
-    reach = guard.radius_m + g.resolution_m + p.grow_m
-    x0, x1 = min(px.min(), pose.x_m) - reach, max(px.max(), pose.x_m) + reach
-    y0, y1 = min(py.min(), pose.y_m) - reach, max(py.max(), pose.y_m) + reach
-    ix0, iy0 = g.world_to_cell(np.array([x0]), np.array([y0]))
-    ix1, iy1 = g.world_to_cell(np.array([x1]), np.array([y1]))
-    jx = np.arange(int(ix0[0]), int(ix1[0]) + 1)
-    jy = np.arange(int(iy0[0]), int(iy1[0]) + 1)
-    cx, cy = g.cell_centre(jx, jy)
-    gx, gy = np.meshgrid(cx, cy)
-    c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-    dx, dy = gx - pose.x_m, gy - pose.y_m
-    here = (np.abs(dx * c0 + dy * s0) <= guard.hl) & (np.abs(-dx * s0 + dy * c0) <= guard.hw)
-    cs, sn = np.cos(pth)[:, None, None], np.sin(pth)[:, None, None]
-    ddx, ddy = gx[None] - px[:, None, None], gy[None] - py[:, None, None]
-    inside = ((np.abs(ddx * cs + ddy * sn) <= guard.hl) &
-              (np.abs(-ddx * sn + ddy * cs) <= guard.hw)).any(axis=0)
-    swept = inside & ~here
-    if not swept.any():
-        return SweptCheck(0, 0, np.empty((0, 2)))
-    occ = guard.world.occupancy
-    lo = occ.window(jy, jx)
-    touched = lo > occ.l_occupied
-    if p.grow_m > 0 and touched.any():
-        r = p.grow_m / g.resolution_m
-        k = math.floor(r)
-        ky, kx = np.mgrid[-k:k + 1, -k:k + 1]
-        near = ndimage.binary_dilation(touched, structure=kx ** 2 + ky ** 2 <= r * r)
-        touched = touched | (near & (lo >= occ.l_free))
-    occupied = swept & touched
-    side = 0.0
-    n_occ = int(np.count_nonzero(occupied))
-    if n_occ:
-        side = float(np.mean(-dx[occupied] * s0 + dy[occupied] * c0))
-    unknown = swept & (lo >= occ.l_free) & ~occupied
-    blind = 0
-    if unknown.any():
-        mx = pose.x_m + c0 * guard.mount_xy_m[0] - s0 * guard.mount_xy_m[1]
-        my = pose.y_m + s0 * guard.mount_xy_m[0] + c0 * guard.mount_xy_m[1]
-        ex_, ey = gx - mx, gy - my
-        b = (np.arctan2(ey, ex_) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
-        ok = (np.hypot(ex_, ey) <= guard.reach_m) & (np.abs(b) <= guard.joint_limit_rad)
-        blind = int(np.count_nonzero(unknown & ~ok))
-        unknown &= ok
-    return SweptCheck(n_occ, int(np.count_nonzero(unknown)),
-                      np.column_stack([gx[unknown], gy[unknown]]), blind, side)
+    against every pose (the same window and counting, no selection of cells)."""
+    cx, cy, lo, touched = guard._window(pose, px, py)
+    gx, gy = np.meshgrid(cx, cy)  # [row, col], as the log-odds
+    return guard._tally(pose, px, py, pth, gx, gy, lo, touched)
 
 
 def _same(a: SweptCheck, b: SweptCheck) -> bool:

@@ -208,6 +208,21 @@ class BodyGuard:
         ``(px, py, pth)`` (arrays of one length, world frame): what :meth:`check` counts for
         a rollout, for any sequence of poses."""
         self.checks += 1
+        cx, cy, lo, touched = self._window(pose, px, py)
+        # only touched and unconfirmed cells can count: confirmed-free ones (most of a
+        # window on explored ground) are left out of the pose-by-cell test
+        rows, cols = np.nonzero(touched | (lo >= self.world.occupancy.l_free))
+        if rows.size == 0:
+            return SweptCheck(0, 0, np.empty((0, 2)))
+        return self._tally(pose, px, py, pth, cx[cols], cy[rows], lo[rows, cols],
+                           touched[rows, cols])
+
+    def _window(self, pose: Pose2, px: np.ndarray, py: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The cells a motion through ``(px, py)`` from ``pose`` can sweep or be blocked
+        by: their column centres ``cx``, row centres ``cy``, log-odds ``[row, col]`` (off the
+        grid: 0, unknown) and which count as touched (grown by ``grow_m`` over unconfirmed
+        ground)."""
         g = self.world.geometry
         p = self.params
         reach = self.radius_m + g.resolution_m + p.grow_m  # contacts just outside count
@@ -219,7 +234,7 @@ class BodyGuard:
         jy = np.arange(int(iy0[0]), int(iy1[0]) + 1)
         cx, cy = g.cell_centre(jx, jy)
         occ = self.world.occupancy
-        lo = occ.window(jy, jx)  # [row, col]; off the grid: log-odds 0, unknown
+        lo = occ.window(jy, jx)
         touched = lo > occ.l_occupied
         if p.grow_m > 0 and touched.any():  # unknown ground next to a contact: the obstacle
             r = p.grow_m / g.resolution_m
@@ -227,19 +242,21 @@ class BodyGuard:
             ky, kx = np.mgrid[-k:k + 1, -k:k + 1]
             near = ndimage.binary_dilation(touched, structure=kx ** 2 + ky ** 2 <= r * r)
             touched = touched | (near & (lo >= occ.l_free))
-        # only touched and unconfirmed cells can count: confirmed-free ones (most of a
-        # window on explored ground) are left out of the pose-by-cell test
-        rows, cols = np.nonzero(touched | (lo >= occ.l_free))
-        if rows.size == 0:
-            return SweptCheck(0, 0, np.empty((0, 2)))
-        gx, gy = cx[cols], cy[rows]  # row-major, as the window
-        touched, lo = touched[rows, cols], lo[rows, cols]
-        # inside the grown box at the current pose: not swept by the motion
+        return cx, cy, lo, touched
+
+    def _tally(self, pose: Pose2, px: np.ndarray, py: np.ndarray, pth: np.ndarray,
+               gx: np.ndarray, gy: np.ndarray, lo: np.ndarray, touched: np.ndarray
+               ) -> SweptCheck:
+        """The check counted over the cells at ``(gx, gy)`` (arrays of one shape, with
+        their log-odds and touched flags; the unknown cells' centres in their row-major
+        order) swept by the poses ``(px, py, pth)`` and not inside the box at ``pose``."""
+        occ = self.world.occupancy
         c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         dx, dy = gx - pose.x_m, gy - pose.y_m
         here = (np.abs(dx * c0 + dy * s0) <= self.hl) & (np.abs(-dx * s0 + dy * c0) <= self.hw)
-        cs, sn = np.cos(pth)[:, None], np.sin(pth)[:, None]
-        ddx, ddy = gx[None] - px[:, None], gy[None] - py[:, None]
+        axes = (-1,) + (1,) * gx.ndim  # poses first, then the cells' shape
+        cs, sn = np.cos(pth).reshape(axes), np.sin(pth).reshape(axes)
+        ddx, ddy = gx[None] - px.reshape(axes), gy[None] - py.reshape(axes)
         inside = ((np.abs(ddx * cs + ddy * sn) <= self.hl) &
                   (np.abs(-ddx * sn + ddy * cs) <= self.hw)).any(axis=0)
         swept = inside & ~here

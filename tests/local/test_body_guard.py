@@ -142,14 +142,19 @@ def _oracle_blind(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
     lo = occ.logodds[jy, jx]
     swept = _swept(guard, pose, v, w, cx, cy)
     unknown = swept & (lo >= occ.l_free) & (lo <= occ.l_occupied)
+    return int(np.count_nonzero(unknown & ~_reach(guard, pose, cx, cy)))
+
+
+def _reach(guard: BodyGuard, pose: Pose2, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """Which of the points ``(cx, cy)`` the arm can reach from ``pose``: within its length
+    of the mount and its joint limit of the heading, point by point."""
     c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
     mx = pose.x_m + c * guard.mount_xy_m[0] - s * guard.mount_xy_m[1]
     my = pose.y_m + s * guard.mount_xy_m[0] + c * guard.mount_xy_m[1]
     bearing = np.array([math.remainder(b - pose.yaw_rad, 2 * math.pi)
                         for b in np.arctan2(cy - my, cx - mx)])
-    reach = (np.hypot(cx - mx, cy - my) <= guard.reach_m) & \
+    return (np.hypot(cx - mx, cy - my) <= guard.reach_m) & \
         (np.abs(bearing) <= guard.joint_limit_rad)
-    return int(np.count_nonzero(unknown & ~reach))
 
 
 def _trail(guard: BodyGuard, yaw: float, length_m: float) -> Pose2:
@@ -199,12 +204,7 @@ def test_every_field_of_the_swept_check_matches_brute_force(v, w, yaw, grow, tra
     swept = _swept(guard, pose, v, w, cx, cy)
     occupied = swept & touched
     unknown = swept & (lo >= occ.l_free) & ~occupied
-    c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-    mx = pose.x_m + c0 * guard.mount_xy_m[0] - s0 * guard.mount_xy_m[1]
-    my = pose.y_m + s0 * guard.mount_xy_m[0] + c0 * guard.mount_xy_m[1]
-    bearing = (np.arctan2(cy - my, cx - mx) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
-    reach = (np.hypot(cx - mx, cy - my) <= guard.reach_m) & \
-        (np.abs(bearing) <= guard.joint_limit_rad)
+    reach = _reach(guard, pose, cx, cy)
     assert c.occupied == int(occupied.sum())
     assert c.unknown == int((unknown & reach).sum())
     assert c.blind == int((unknown & ~reach).sum())
@@ -212,6 +212,7 @@ def test_every_field_of_the_swept_check_matches_brute_force(v, w, yaw, grow, tra
     got = np.asarray(c.unknown_xy).reshape(-1, 2)
     assert sorted(map(tuple, np.round(got, 9))) == sorted(map(tuple, np.round(want, 9)))
     if occupied.any():
+        c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         lateral = -(cx[occupied] - pose.x_m) * s0 + (cy[occupied] - pose.y_m) * c0
         assert c.occupied_side_m == pytest.approx(float(lateral.mean()), abs=1e-9)
     else:
