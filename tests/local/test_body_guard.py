@@ -132,14 +132,19 @@ def test_boxed_in_the_guard_sends_only_what_keeps_clear():
         assert not guard.safe(guard.check(pose, v, w))
 
 
-def _oracle_blind(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
-    """Unknown swept cells out of the arm's reach, by brute force over the grid."""
+def _every_cell(guard: BodyGuard) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The centres and log-odds of every cell of the guard's grid (flat, row-major)."""
     g = guard.world.geometry
-    occ = guard.world.occupancy
     jy, jx = np.mgrid[:g.ny, :g.nx]
     jy, jx = jy.ravel(), jx.ravel()
     cx, cy = g.cell_centre(jx, jy)
-    lo = occ.logodds[jy, jx]
+    return cx, cy, guard.world.occupancy.logodds[jy, jx]
+
+
+def _oracle_blind(guard: BodyGuard, pose: Pose2, v: float, w: float) -> int:
+    """Unknown swept cells out of the arm's reach, by brute force over the grid."""
+    occ = guard.world.occupancy
+    cx, cy, lo = _every_cell(guard)
     swept = _swept(guard, pose, v, w, cx, cy)
     unknown = swept & (lo >= occ.l_free) & (lo <= occ.l_occupied)
     return int(np.count_nonzero(unknown & ~_reach(guard, pose, cx, cy)))
@@ -190,12 +195,8 @@ def test_every_field_of_the_swept_check_matches_brute_force(v, w, yaw, grow, tra
         for _ in range(2):
             guard.world.add_contact_points(0.0, xs, ys)
     c = guard.check(pose, v, w)
-    g = guard.world.geometry
     occ = guard.world.occupancy
-    jy, jx = np.mgrid[:g.ny, :g.nx]
-    jy, jx = jy.ravel(), jx.ravel()
-    cx, cy = g.cell_centre(jx, jy)
-    lo = occ.logodds[jy, jx]
+    cx, cy, lo = _every_cell(guard)
     touched = lo > occ.l_occupied
     if grow > 0 and touched.any():  # unconfirmed cells within grow of a contact
         tx, ty = cx[touched], cy[touched]
