@@ -32,6 +32,7 @@ import numpy as np
 
 from tacplan.config import Config
 from tacplan.errors import InputError
+from tacplan.local.arm_jam import JamWatch
 from tacplan.local.body_guard import BodyGuard, GuardResult
 from tacplan.local.guidance import Guidance, PathGuide
 from tacplan.local.maneuver import ManeuverPlanner, ManeuverRun, Primitive
@@ -423,8 +424,18 @@ class Stack:
                  recovery: TrailRecovery | None = None, guard_senses: bool = True,
                  recovery_guarded: bool = False,
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
-                 pivot_strict: bool = False, mid_arm_triangulate: bool = False) -> None:
+                 pivot_strict: bool = False, mid_arm_triangulate: bool = False,
+                 arm_release: JamWatch | None = None) -> None:
         self.config = config
+        # an arm caught behind an obstacle (its joint not following the sweep) is freed by
+        # moving the body along its axis (:meth:`_release_arm`)
+        self.arm_release = arm_release
+        self._release: _Shift | None = None
+        self._release_after = -math.inf
+        self._release_joint = math.nan  # where the arm was caught (rad)
+        self._release_centre = 0.0  # the sweep's centre then (rad)
+        self._last_tentacle: TentacleCommand | None = None
+        self.releases = {"started": 0, "freed": 0, "ended": 0}
         # a turn in place the guards keep refusing: first drive straight to where it is clear
         if turn_room and guard is None and pivot is None:
             raise InputError("turn_room needs the body guard or the pivot guard: their swept "
@@ -577,8 +588,12 @@ class Stack:
             if self.pivot is not None:
                 command = (self._pivot_check(state, command) if recovering else
                            self._pivot_turn(state, command))
-            shifting = False
-            if self.turn_room:
+            shifting = releasing = False
+            if self.arm_release is not None:
+                command, releasing = self._release_arm(state, command, recovering)
+                if releasing:
+                    limit = SpeedLimit(abs(command.v_mps), "release", "arm jammed")
+            if self.turn_room and not releasing:
                 if recovering:
                     self._refused_since = None
                     if self._shift is not None:  # the recovery drives; search again after
@@ -596,8 +611,10 @@ class Stack:
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps,
                                               substitute=self._maneuver_run is None and
-                                              not shifting)
-                if self.turn_room:
+                                              not (shifting or releasing))
+                if releasing and guard_res.changed:  # refused: the release ends
+                    self._end_release(state.t_s, "ended")
+                if self.turn_room and not releasing:
                     self._watch_refusal(state.t_s, command, guard_res, shifting)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
                                   self._sense(pose, decision, guard_res) if sensing
@@ -614,6 +631,7 @@ class Stack:
                 reflex = True
                 command = Command(-self.config.layered.reflex_v_mps, 0.0, command.tentacle)
                 limit = SpeedLimit(0.0, "reflex", "body contact")
+            self._last_tentacle = command.tentacle
         except Exception as exc:  # fail closed: the robot stops, the run goes on
             self.faults += 1
             fault = f"{type(exc).__name__}: {exc}"
@@ -824,10 +842,79 @@ class Stack:
                              t + abs(d) / self.SHIFT_V_MPS + self.SHIFT_SLACK_S, sign)
         return self._shift_command(d, command), True
 
-    def _shift_command(self, d_m: float, command: Command) -> Command:
+    #: :meth:`_release_arm`: how far the body moves to free a jammed arm (m), how fast
+    #: (m/s), the time allowance beyond ``d/v`` (s), the least time between two releases (s)
+    #: and how far the joint must move from where it was caught to count as freed (rad).
+    RELEASE_M = 0.10
+    RELEASE_V_MPS = 0.06
+    RELEASE_SLACK_S = 1.5
+    RELEASE_GAP_S = 2.0
+    RELEASE_FREED_RAD = math.radians(30.0)
+
+    def _release_arm(self, state: RobotState, command: Command, recovering: bool
+                     ) -> tuple[Command, bool]:
+        """Arm release (explore, ``arm_release``): when :class:`JamWatch` finds the joint
+        caught on one side of its sweep (:mod:`tacplan.local.arm_jam`) with the arm ahead
+        of its lateral line (``cos φ > 0``: caught behind something at the rim of its
+        reach, ahead of the mount), the body backs ``RELEASE_M`` straight along its axis,
+        away from it, at ``RELEASE_V_MPS`` by odometry, through the guards like a shift (no
+        substitutes: refused, the release ends). It ends at its distance, after ``d/v +
+        RELEASE_SLACK_S``, or when the joint has come ``RELEASE_FREED_RAD`` back toward the
+        sweep's centre; releases are ``RELEASE_GAP_S`` apart, and none starts while the
+        trail recovery or a room-to-turn shift drives. An arm caught behind the lateral
+        line (dragged along a side wall by a turn) is left: moving along the axis does not
+        take the mount away from the wall, and turning away swings the rear into it
+        (measured: such releases, forward, freed none). Returns the command and whether
+        it is a release."""
+        watch = self.arm_release
+        assert watch is not None
+        t, pose = state.t_s, state.odom
+        jammed = (self._last_tentacle is not None and
+                  watch.update(t, state.joint_rad, self._last_tentacle))
+        sh = self._release
+        if sh is not None:
+            if recovering:
+                self._end_release(t, "ended")
+                return command, False
+            done = (pose.x_m - sh.x0) * math.cos(sh.yaw0) + (pose.y_m - sh.y0) * math.sin(sh.yaw0)
+            back = math.copysign(1.0, self._release_centre - self._release_joint)
+            if back * (state.joint_rad - self._release_joint) >= self.RELEASE_FREED_RAD:
+                outcome = "freed"
+            elif abs(done) < abs(sh.d_m) - 0.005 and t < sh.until_s:
+                return self._shift_command(sh.d_m, command, self.RELEASE_V_MPS), True
+            else:
+                outcome = "ended"
+            self._end_release(t, outcome)
+            return command, False
+        if not jammed or recovering or self._shift is not None or t < self._release_after:
+            return command, False
+        phi = watch.joint_mean()
+        if not math.cos(phi) > 0.0:
+            return command, False
+        d = -self.RELEASE_M
+        self._release_joint = phi
+        self._release_centre = self._last_tentacle.centre_rad
+        self._release = _Shift(pose.x_m, pose.y_m, pose.yaw_rad, d,
+                               t + abs(d) / self.RELEASE_V_MPS + self.RELEASE_SLACK_S, 0.0)
+        self.releases["started"] += 1
+        return self._shift_command(d, command, self.RELEASE_V_MPS), True
+
+    def _end_release(self, t_s: float, outcome: str) -> None:
+        """The release under way ends at ``t_s`` (``outcome`` counted: "freed" or
+        "ended"); the watch starts a new window and the next release waits
+        ``RELEASE_GAP_S``."""
+        self._release = None
+        self._release_after = t_s + self.RELEASE_GAP_S
+        self.releases[outcome] += 1
+        assert self.arm_release is not None
+        self.arm_release.reset()
+
+    def _shift_command(self, d_m: float, command: Command, v_mps: float | None = None
+                       ) -> Command:
         """Straight along the body axis toward a shift of ``d_m`` (the tentacle as in
         ``command``)."""
-        return Command(math.copysign(self.SHIFT_V_MPS, d_m), 0.0, command.tentacle)
+        v = self.SHIFT_V_MPS if v_mps is None else v_mps
+        return Command(math.copysign(v, d_m), 0.0, command.tentacle)
 
     def _end_shift(self, t_s: float, outcome: str) -> None:
         """The shift under way ends at ``t_s`` (``outcome``: "done" or "cancelled",

@@ -51,6 +51,7 @@ from tacplan.experiments.trial import (
     trial_spec,
 )
 from tacplan.live import LiveOptions
+from tacplan.local.arm_jam import JamWatch
 from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.maneuver import ManeuverPlanner
 from tacplan.local.mpc_gate import make_gate
@@ -317,6 +318,7 @@ class ExploreSpecIn:
     recovery_stall_rad: float | None = None  # stall watch: a net turn this large is progress
     hold_near: bool = False  # FrontierGoals: a goal nearer than min_distance_m is kept
     ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
+    arm_release: bool = False  # a jammed arm (joint not following the sweep) is freed
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -576,7 +578,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  maneuver=ManeuverPlanner(world, rc.length_m, rc.width_m)
                  if spec.maneuver else None, turn_room=spec.turn_room,
                  pivot_strict=spec.pivot_strict,
-                 mid_arm_triangulate=spec.mid_arm_triangulate), goals
+                 mid_arm_triangulate=spec.mid_arm_triangulate,
+                 arm_release=JamWatch() if spec.arm_release else None), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

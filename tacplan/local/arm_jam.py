@@ -1,0 +1,96 @@
+"""Arm jam: the tentacle's joint has stopped following its sweep.
+
+The arm can be caught behind an obstacle. The joint stalls against the obstacle's near
+side (a rubble block at the rim of the arm's reach, a wall the body's turn dragged the
+arm along) while the motor keeps driving the sweep toward the front: the encoder then
+stays on one side of the commanded sweep for seconds while the command sweeps both ways.
+Nothing the arm should sense ahead is swept, so the body guard waits for confirmation
+that never comes and only creeps. Traced on the dog-leg (explore defaults, 2026-12-21):
+seed 16 ran out of time at (1.84, 1.08) facing north with the joint held at −85° to −95°
+by rubble-2 for 68 s of its 240 (the ground ahead never confirmed); of the 12 failures of
+seeds 0–39, 10 had such spells (3–95 s), and of the successes traced, the slow ones too.
+
+:class:`JamWatch` tells that from the encoder and the sweep command alone (both exist on
+Eleven): jammed when, over the last ``window_s``, every command was a sweep of at least
+``min_amplitude_rad``, the encoder spanned less than ``span_frac`` of the commanded
+``2·amplitude``, and its mean lay more than ``off_frac·amplitude`` off the sweep centre
+(stuck on one side — a sweep narrowed round an obstacle the arm rests on is not a jam).
+The stack's release (:meth:`tacplan.stack.Stack._release_arm`) then moves the body along
+its axis away from where the arm is caught.
+
+Frames: joint angles relative to body forward (CCW positive), radians; seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from tacplan.errors import InputError
+from tacplan.types import SweepMode, TentacleCommand
+
+
+@dataclass(frozen=True, slots=True)
+class JamParams:
+    """Jam watch parameters (module docstring); raises InputError when out of range."""
+
+    window_s: float = 1.0
+    min_amplitude_rad: float = math.radians(30.0)
+    span_frac: float = 0.25
+    off_frac: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "min_amplitude_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"JamParams.{name} {v}: must be > 0")
+        for name in ("span_frac", "off_frac"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v < 1):
+                raise InputError(f"JamParams.{name} {v}: must be in (0, 1)")
+
+
+class JamWatch:
+    """Watches the joint encoder against the sweep command (module docstring)."""
+
+    def __init__(self, params: JamParams | None = None) -> None:
+        self.params = params if params is not None else JamParams()
+        self._hist: deque[tuple[float, float]] = deque()  # (t, joint)
+        self._since: float | None = None  # the oldest time of the current sweep command
+        self._cmd: tuple[float, float] | None = None  # (centre, amplitude) of that command
+
+    def reset(self) -> None:
+        """Forget the history (a jam must then build up a whole window again)."""
+        self._hist.clear()
+        self._since = None
+        self._cmd = None
+
+    def update(self, t_s: float, joint_rad: float, command: TentacleCommand) -> bool:
+        """Add the encoder reading at ``t_s`` taken under ``command`` (the sweep the motor
+        was following); True when the arm is jammed."""
+        p = self.params
+        if not (command.mode is SweepMode.SWEEP and
+                abs(command.amplitude_rad) >= p.min_amplitude_rad and
+                math.isfinite(joint_rad)):
+            self.reset()
+            return False
+        if self._since is None:
+            self._since = t_s
+        self._cmd = (command.centre_rad, abs(command.amplitude_rad))
+        hist = self._hist
+        hist.append((t_s, joint_rad))
+        while hist and t_s - hist[0][0] > p.window_s:
+            hist.popleft()
+        if t_s - self._since < p.window_s:
+            return False
+        js = [j for _, j in hist]
+        centre, amp = self._cmd
+        span = max(js) - min(js)
+        mean = sum(js) / len(js)
+        return span < p.span_frac * 2.0 * amp and abs(mean - centre) > p.off_frac * amp
+
+    def joint_mean(self) -> float:
+        """The mean encoder angle over the window (NaN when empty): where the arm is."""
+        hist = self._hist
+        return sum(j for _, j in hist) / len(hist) if hist else math.nan

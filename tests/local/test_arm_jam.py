@@ -1,0 +1,193 @@
+"""The arm-jam watch (tacplan/local/arm_jam.py) against the simulated tentacle, and the
+stack's release (Stack._release_arm): which way the body moves, when it ends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tacplan.config import DEFAULT
+from tacplan.errors import InputError
+from tacplan.local.arm_jam import JamParams, JamWatch
+from tacplan.sim.geometry import Scene
+from tacplan.sim.tentacle import Tentacle, TentacleParams
+from tacplan.types import SweepMode, TentacleCommand
+
+DT = 1.0 / 83.0
+SWEEP = TentacleCommand(SweepMode.SWEEP, math.radians(90.0), 1.0, 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(amp=st.floats(30.0, 100.0), centre=st.floats(-30.0, 30.0), rate=st.floats(0.5, 1.5),
+       phase=st.floats(0.0, 2 * math.pi), noise=st.floats(0.0, 1.5),
+       seed=st.integers(0, 2**31 - 1))
+def test_a_joint_that_follows_its_sweep_is_never_jammed(amp, centre, rate, phase, noise,
+                                                       seed):
+    rng = np.random.default_rng(seed)
+    cmd = TentacleCommand(SweepMode.SWEEP, math.radians(amp), rate, math.radians(centre))
+    w = JamWatch()
+    for k in range(int(5.0 / DT)):
+        t = k * DT
+        j = cmd.centre_rad + cmd.amplitude_rad * math.sin(2 * math.pi * rate * t + phase)
+        assert not w.update(t, j + math.radians(noise) * rng.standard_normal(), cmd)
+
+
+@settings(max_examples=60, deadline=None)
+@given(amp=st.floats(30.0, 100.0), centre=st.floats(-20.0, 20.0),
+       off=st.floats(0.6, 1.3), side=st.sampled_from([-1.0, 1.0]),
+       noise=st.floats(0.0, 1.5), seed=st.integers(0, 2**31 - 1))
+def test_a_joint_held_on_one_side_is_jammed_after_a_window(amp, centre, off, side, noise,
+                                                          seed):
+    """Held more than half the amplitude off the centre: jammed from ``window_s`` on (not
+    before); held at the centre (a sweep narrowed round an obstacle): never."""
+    rng = np.random.default_rng(seed)
+    cmd = TentacleCommand(SweepMode.SWEEP, math.radians(amp), 1.0, math.radians(centre))
+    for k_off, expect in ((off, True), (0.0, False)):
+        w = JamWatch()
+        held = cmd.centre_rad + side * k_off * cmd.amplitude_rad
+        got = [w.update(k * DT, held + math.radians(noise) * rng.standard_normal(), cmd)
+               for k in range(int(2.0 / DT))]
+        first = int(JamParams().window_s / DT)
+        assert not any(got[:first - 1])
+        assert all(v == expect for v in got[first + 1:])
+        if expect:
+            assert w.joint_mean() == pytest.approx(held, abs=math.radians(2.0))
+
+
+def test_a_hold_or_a_narrow_sweep_resets_the_window():
+    w = JamWatch()
+    held = math.radians(-85.0)
+    n = int(1.2 / DT)
+    assert [w.update(k * DT, held, SWEEP) for k in range(n)][-1]
+    assert not w.update(n * DT, held, TentacleCommand(SweepMode.HOLD, centre_rad=held))
+    assert not w.update((n + 1) * DT, held, SWEEP)  # a whole window again
+    narrow = TentacleCommand(SweepMode.SWEEP, math.radians(20.0), 1.0, 0.0)
+    assert not any(w.update(k * DT, held, narrow) for k in range(n, 3 * n))
+
+
+@pytest.mark.parametrize("field,value", [("window_s", 0.0), ("min_amplitude_rad", -1.0),
+                                         ("span_frac", 1.0), ("off_frac", math.nan)])
+def test_bad_parameters_are_named(field, value):
+    with pytest.raises(InputError, match=field):
+        JamParams(**{field: value})
+
+
+def _caught() -> tuple[Tentacle, tuple[float, float]]:
+    """The simulated arm caught behind a rubble post: a 5 cm circle 0.38 m from the mount
+    at −70° (its rim at 0.33 m, inside the 0.35 m reach), the joint started at −85°, past
+    it; the motor sweeps ±90° about the front. Returns the tentacle and the circle."""
+    cfg = DEFAULT.tentacle
+    a = math.radians(-70.0)
+    c = (cfg.mount_x_m + 0.38 * math.cos(a), cfg.mount_y_m + 0.38 * math.sin(a))
+    t = Tentacle(Scene(np.zeros((0, 2)), np.zeros((0, 2)), np.array([c]), np.array([0.05])),
+                 cfg, TentacleParams())
+    t.joint = t.target = math.radians(-85.0)
+    return t, c
+
+
+@pytest.mark.parametrize("move_m,freed", [(-0.10, True), (0.10, False), (0.0, False)])
+def test_the_simulated_arm_caught_behind_a_post_is_jammed_and_backing_frees_it(move_m,
+                                                                              freed):
+    """The watch tells the caught arm from the encoder alone; moving the body the way the
+    release does (in reverse: the arm points ahead of its lateral line) frees it, forward
+    or standing does not."""
+    t, _ = _caught()
+    w = JamWatch()
+    x = 0.0
+    jammed, joints = [], []
+    for k in range(int(6.0 / DT)):
+        tk = k * DT
+        if tk >= 2.0:  # the release: straight along the axis at 0.06 m/s
+            x = math.copysign(min(0.06 * (tk - 2.0), abs(move_m)), move_m)
+        r = t.step(x, 0.0, 0.0, SWEEP, DT)
+        jammed.append(w.update(tk, r.joint_rad, SWEEP))
+        joints.append(r.joint_rad)
+    k2 = int(2.0 / DT)
+    assert all(jammed[int(1.1 / DT):k2])  # caught: the joint stays behind the post
+    assert math.degrees(max(joints[:k2]) - min(joints[:k2])) < 30.0  # of the 180° asked
+    assert math.cos(w.joint_mean() if not freed else joints[k2 - 1]) > 0  # -> reverse
+    late = joints[int(5.0 / DT):]
+    if freed:
+        assert math.degrees(max(late) - min(late)) > 120.0 and not any(jammed[-40:])
+    else:
+        assert math.degrees(max(late) - min(late)) < 30.0 and all(jammed[-40:])
+
+
+def _release_stack(monkeypatch):
+    from tests.test_stack import fixed_decision, make_stack
+    stack = make_stack("layered-dstar")
+    stack.arm_release = JamWatch()
+    monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
+    return stack
+
+
+@pytest.mark.parametrize("joint_deg", [-85.0, 80.0, -45.0])
+def test_the_stack_backs_a_jammed_arm_away_then_hands_back(monkeypatch, joint_deg):
+    """The policy drives on at 0.2 m/s; the joint held on one side of the sweep (±60°)
+    for the watch's window, ahead of its lateral line: the stack backs straight (limit
+    ``release``); a joint that moves 30° further out is not freed, one that comes 30° back
+    toward the centre is, and the stack's own command goes out again."""
+    from tacplan.stack import Stack
+    from tacplan.types import Pose2, RobotState
+    stack = _release_stack(monkeypatch)
+    pose = Pose2(1.0, 1.0, 0.3)
+    j = math.radians(joint_deg)
+    sources = []
+    for k in range(int(1.5 / DT)):
+        res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j), [])
+        sources.append(res.limit.source)
+    assert "release" not in sources[:int(0.9 / DT)]
+    assert sources[-1] == "release" and stack.releases["started"] == 1
+    assert res.command.v_mps == pytest.approx(-Stack.RELEASE_V_MPS)
+    assert res.command.omega_radps == 0.0
+    k = int(1.5 / DT)
+    res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j + math.copysign(0.6, j)), [])
+    assert res.limit.source == "release" and stack.releases["freed"] == 0
+    res = stack.tick(RobotState((k + 1) * DT, pose, 0.0, 0.0, j - math.copysign(0.6, j)), [])
+    assert res.limit.source != "release" and stack.releases["freed"] == 1
+    assert res.command.v_mps != pytest.approx(-Stack.RELEASE_V_MPS)  # the stack's own
+
+
+@pytest.mark.parametrize("joint_deg", [120.0, -130.0, 95.0])
+def test_an_arm_caught_behind_its_lateral_line_is_left(monkeypatch, joint_deg):
+    """Jammed behind the joint's lateral line (dragged along a side wall): no release."""
+    from tacplan.types import Pose2, RobotState
+    stack = _release_stack(monkeypatch)
+    j = math.radians(joint_deg)
+    for k in range(int(3.0 / DT)):
+        res = stack.tick(RobotState(k * DT, Pose2(1.0, 1.0, 0.3), 0.0, 0.0, j), [])
+        assert res.limit.source != "release"
+    assert stack.releases["started"] == 0
+
+
+def test_a_release_ends_at_its_distance_and_waits_before_the_next(monkeypatch):
+    """Still jammed after moving ``RELEASE_M``: the release ends ("ended"), and the next one
+    waits ``RELEASE_GAP_S`` plus a new window."""
+    from tacplan.stack import Stack
+    from tacplan.types import Pose2, RobotState
+    stack = _release_stack(monkeypatch)
+    j = math.radians(-85.0)
+    x, t = 1.0, 0.0
+    started_at = None
+    for k in range(int(8.0 / DT)):
+        t = k * DT
+        res = stack.tick(RobotState(t, Pose2(x, 1.0, 0.0), 0.0, 0.0, j), [])
+        if res.limit.source == "release":
+            started_at = t if started_at is None else started_at
+            x += res.command.v_mps * DT
+        if stack.releases["ended"]:
+            break
+    assert stack.releases == {"started": 1, "freed": 0, "ended": 1}
+    assert x == pytest.approx(1.0 - Stack.RELEASE_M, abs=0.01)
+    k0 = k
+    nxt = None
+    for k in range(k0 + 1, k0 + int(6.0 / DT)):
+        res = stack.tick(RobotState(k * DT, Pose2(x, 1.0, 0.0), 0.0, 0.0, j), [])
+        if res.limit.source == "release":
+            nxt = k * DT
+            break
+    assert nxt is not None and nxt - k0 * DT >= Stack.RELEASE_GAP_S - DT
