@@ -434,6 +434,7 @@ class Stack:
         self._release_after = -math.inf
         self._release_joint = math.nan  # where the arm was caught (rad)
         self._release_centre = 0.0  # the sweep's centre then (rad)
+        self._guard_waits = False  # last tick the body guard held the body for the arm
         self._last_tentacle: TentacleCommand | None = None
         self.releases = {"started": 0, "freed": 0, "ended": 0}
         # a turn in place the guards keep refusing: first drive straight to where it is clear
@@ -614,6 +615,9 @@ class Stack:
                                               not (shifting or releasing))
                 if releasing and guard_res.changed:  # refused: the release ends
                     self._end_release(state.t_s, "ended")
+                w = guard_res.wanted
+                self._guard_waits = (guard_res.changed and w.occupied == 0 and
+                                     w.unknown > self.guard.params.unknown_cells)
                 if self.turn_room and not releasing:
                     self._watch_refusal(state.t_s, command, guard_res, shifting)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
@@ -856,7 +860,11 @@ class Stack:
         """Arm release (explore, ``arm_release``): when :class:`JamWatch` finds the joint
         caught on one side of its sweep (:mod:`tacplan.local.arm_jam`) with the arm ahead
         of its lateral line (``cos φ > 0``: caught behind something at the rim of its
-        reach, ahead of the mount), the body backs ``RELEASE_M`` straight along its axis,
+        reach, ahead of the mount) while the body guard holds the body for unconfirmed
+        ground (the last tick's wanted motion met no touched cell, only more unconfirmed
+        ones than it passes: the arm is needed and cannot sweep; an arm stopped by the face
+        of a touched obstacle ahead is not — measured on room-clutter, backing off there
+        lost 8 seeds of 40), the body backs ``RELEASE_M`` straight along its axis,
         away from it, at ``RELEASE_V_MPS`` by odometry, through the guards like a shift (no
         substitutes: refused, the release ends). It ends at its distance, after ``d/v +
         RELEASE_SLACK_S``, or when the joint has come ``RELEASE_FREED_RAD`` back toward the
@@ -886,7 +894,8 @@ class Stack:
                 outcome = "ended"
             self._end_release(t, outcome)
             return command, False
-        if not jammed or recovering or self._shift is not None or t < self._release_after:
+        if not (jammed and self._guard_waits) or recovering or self._shift is not None or \
+                t < self._release_after:
             return command, False
         phi = watch.joint_mean()
         if not math.cos(phi) > 0.0:

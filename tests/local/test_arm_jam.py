@@ -117,17 +117,29 @@ def test_the_simulated_arm_caught_behind_a_post_is_jammed_and_backing_frees_it(m
         assert math.degrees(max(late) - min(late)) < 30.0 and all(jammed[-40:])
 
 
-def _release_stack(monkeypatch):
+def _release_stack(monkeypatch, known_free: bool = False):
+    """A layered stack with the body guard (as explore's) and the arm release; the policy
+    drives on at 0.2 m/s. The map is unknown (the guard holds the body for the arm) or,
+    with ``known_free``, all confirmed free (nothing to wait for)."""
+    from tacplan.local.body_guard import BodyGuard, GuardParams
     from tests.test_stack import fixed_decision, make_stack
     stack = make_stack("layered-dstar")
+    stack.gate = None  # (the gate would stop the body on unconfirmed ground first)
+    rc, tc = DEFAULT.robot, DEFAULT.tentacle
+    stack.guard = BodyGuard(stack.world, rc.length_m, rc.width_m, rc.accel_max_mps2,
+                            (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
+                            GuardParams(reverse_blind_cells=None, turn_radps=0.6,
+                                        sense_wait_s=60.0))
+    if known_free:
+        stack.world.mark_free(np.arange(stack.world.geometry.size), -1.0)
     stack.arm_release = JamWatch()
     monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
     return stack
 
 
-@pytest.mark.parametrize("joint_deg", [-85.0, 80.0, -45.0])
+@pytest.mark.parametrize("joint_deg", [-85.0, 80.0, -70.0])
 def test_the_stack_backs_a_jammed_arm_away_then_hands_back(monkeypatch, joint_deg):
-    """The policy drives on at 0.2 m/s; the joint held on one side of the sweep (±60°)
+    """The policy drives on at 0.2 m/s; the joint held on one side of the sensing sweep
     for the watch's window, ahead of its lateral line: the stack backs straight (limit
     ``release``); a joint that moves 30° further out is not freed, one that comes 30° back
     toward the centre is, and the stack's own command goes out again."""
@@ -152,11 +164,14 @@ def test_the_stack_backs_a_jammed_arm_away_then_hands_back(monkeypatch, joint_de
     assert res.command.v_mps != pytest.approx(-Stack.RELEASE_V_MPS)  # the stack's own
 
 
-@pytest.mark.parametrize("joint_deg", [120.0, -130.0, 95.0])
-def test_an_arm_caught_behind_its_lateral_line_is_left(monkeypatch, joint_deg):
-    """Jammed behind the joint's lateral line (dragged along a side wall): no release."""
+@pytest.mark.parametrize("joint_deg,known_free", [(120.0, False), (-130.0, False),
+                                                  (95.0, False), (-85.0, True)])
+def test_an_arm_caught_behind_its_lateral_line_or_not_needed_is_left(monkeypatch, joint_deg,
+                                                                    known_free):
+    """Jammed behind the joint's lateral line (dragged along a side wall), or jammed with
+    nothing unconfirmed for the guard to wait on: no release."""
     from tacplan.types import Pose2, RobotState
-    stack = _release_stack(monkeypatch)
+    stack = _release_stack(monkeypatch, known_free)
     j = math.radians(joint_deg)
     for k in range(int(3.0 / DT)):
         res = stack.tick(RobotState(k * DT, Pose2(1.0, 1.0, 0.3), 0.0, 0.0, j), [])
@@ -165,19 +180,16 @@ def test_an_arm_caught_behind_its_lateral_line_is_left(monkeypatch, joint_deg):
 
 
 def test_a_release_ends_at_its_distance_and_waits_before_the_next(monkeypatch):
-    """Still jammed after moving ``RELEASE_M``: the release ends ("ended"), and the next one
-    waits ``RELEASE_GAP_S`` plus a new window."""
+    """Still jammed after backing ``RELEASE_M``: the release ends ("ended"); back where it
+    was caught (the policy drove it there again), the next one waits ``RELEASE_GAP_S``."""
     from tacplan.stack import Stack
     from tacplan.types import Pose2, RobotState
     stack = _release_stack(monkeypatch)
     j = math.radians(-85.0)
-    x, t = 1.0, 0.0
-    started_at = None
+    x = 1.0
     for k in range(int(8.0 / DT)):
-        t = k * DT
-        res = stack.tick(RobotState(t, Pose2(x, 1.0, 0.0), 0.0, 0.0, j), [])
+        res = stack.tick(RobotState(k * DT, Pose2(x, 1.0, 0.0), 0.0, 0.0, j), [])
         if res.limit.source == "release":
-            started_at = t if started_at is None else started_at
             x += res.command.v_mps * DT
         if stack.releases["ended"]:
             break
@@ -186,7 +198,7 @@ def test_a_release_ends_at_its_distance_and_waits_before_the_next(monkeypatch):
     k0 = k
     nxt = None
     for k in range(k0 + 1, k0 + int(6.0 / DT)):
-        res = stack.tick(RobotState(k * DT, Pose2(x, 1.0, 0.0), 0.0, 0.0, j), [])
+        res = stack.tick(RobotState(k * DT, Pose2(1.0, 1.0, 0.0), 0.0, 0.0, j), [])
         if res.limit.source == "release":
             nxt = k * DT
             break
