@@ -434,7 +434,6 @@ class Stack:
         self._release_after = -math.inf
         self._release_joint = math.nan  # where the arm was caught (rad)
         self._release_centre = 0.0  # the sweep's centre then (rad)
-        self._guard_waits = False  # last tick the body guard held the body for the arm
         self._last_tentacle: TentacleCommand | None = None
         self.releases = {"started": 0, "freed": 0, "ended": 0}
         # a turn in place the guards keep refusing: first drive straight to where it is clear
@@ -615,9 +614,6 @@ class Stack:
                                               not (shifting or releasing))
                 if releasing and guard_res.changed:  # refused: the release ends
                     self._end_release(state.t_s, "ended")
-                w = guard_res.wanted
-                self._guard_waits = (guard_res.changed and w.occupied == 0 and
-                                     w.unknown > self.guard.params.unknown_cells)
                 if self.turn_room and not releasing:
                     self._watch_refusal(state.t_s, command, guard_res, shifting)
                 command = Command(guard_res.v_mps, guard_res.omega_radps,
@@ -846,10 +842,13 @@ class Stack:
                              t + abs(d) / self.SHIFT_V_MPS + self.SHIFT_SLACK_S, sign)
         return self._shift_command(d, command), True
 
-    #: :meth:`_release_arm`: how far the body moves to free a jammed arm (m), how fast
-    #: (m/s), the time allowance beyond ``d/v`` (s), the least time between two releases (s)
-    #: and how far the joint must move from where it was caught to count as freed (rad).
-    RELEASE_M = 0.10
+    #: :meth:`_release_arm`: the longest backing to free a jammed arm and its step (m),
+    #: how far beyond the caught joint angle a touched cell holds the arm (rad), how fast
+    #: (m/s), the time allowance beyond ``d/v`` (s), the least time between two releases
+    #: (s) and how far the joint must come back from where it was caught to be freed (rad).
+    RELEASE_MAX_M = 0.2
+    RELEASE_STEP_M = 0.025
+    RELEASE_PAD_RAD = math.radians(20.0)
     RELEASE_V_MPS = 0.06
     RELEASE_SLACK_S = 1.5
     RELEASE_GAP_S = 2.0
@@ -857,23 +856,25 @@ class Stack:
 
     def _release_arm(self, state: RobotState, command: Command, recovering: bool
                      ) -> tuple[Command, bool]:
-        """Arm release (explore, ``arm_release``): when :class:`JamWatch` finds the joint
-        caught on one side of its sweep (:mod:`tacplan.local.arm_jam`) with the arm ahead
-        of its lateral line (``cos φ > 0``: caught behind something at the rim of its
-        reach, ahead of the mount) while the body guard holds the body for unconfirmed
-        ground (the last tick's wanted motion met no touched cell, only more unconfirmed
-        ones than it passes: the arm is needed and cannot sweep; an arm stopped by the face
-        of a touched obstacle ahead is not — measured on room-clutter, backing off there
-        lost 8 seeds of 40), the body backs ``RELEASE_M`` straight along its axis,
-        away from it, at ``RELEASE_V_MPS`` by odometry, through the guards like a shift (no
-        substitutes: refused, the release ends). It ends at its distance, after ``d/v +
+        """Arm release (explore, ``arm_release``). When :class:`JamWatch` finds the joint
+        caught on one side of its sweep (:mod:`tacplan.local.arm_jam`), the release starts
+        if the arm points ahead of its lateral line (``cos φ > 0``: caught behind
+        something ahead of the mount) and the map says how far backing frees it
+        (:meth:`_release_distance`: the touched cells that hold it leave the arm's reach
+        within ``RELEASE_MAX_M``). The body then backs that far straight along its axis at
+        ``RELEASE_V_MPS`` by odometry, through the guards like a shift (no substitutes:
+        refused, the release ends). It ends at its distance, after ``d/v +
         RELEASE_SLACK_S``, or when the joint has come ``RELEASE_FREED_RAD`` back toward the
         sweep's centre; releases are ``RELEASE_GAP_S`` apart, and none starts while the
-        trail recovery or a room-to-turn shift drives. An arm caught behind the lateral
-        line (dragged along a side wall by a turn) is left: moving along the axis does not
-        take the mount away from the wall, and turning away swings the rear into it
-        (measured: such releases, forward, freed none). Returns the command and whether
-        it is a release."""
+        trail recovery or a room-to-turn shift drives. Measured first as a fixed 10 cm
+        after any jam: room-clutter 30/40 against 36/40 (the arm stopped by the face of the
+        crate ahead, backed off again and again, freed none) — hence the map's verdict;
+        forward releases of arms caught behind the lateral line (dragged along a side wall
+        by a turn) freed none — moving along the axis does not take the mount away from
+        the wall, and turning away swings the rear into it. Only while the body guard
+        holds the body for unconfirmed ground (the arm needed): dog-leg 30/40 against
+        35/40, room no better (docs/explore.md). Returns the command and whether it is a
+        release."""
         watch = self.arm_release
         assert watch is not None
         t, pose = state.t_s, state.odom
@@ -894,19 +895,59 @@ class Stack:
                 outcome = "ended"
             self._end_release(t, outcome)
             return command, False
-        if not (jammed and self._guard_waits) or recovering or self._shift is not None or \
-                t < self._release_after:
+        if not jammed or recovering or self._shift is not None or t < self._release_after:
             return command, False
         phi = watch.joint_mean()
-        if not math.cos(phi) > 0.0:
+        assert self._last_tentacle is not None
+        centre = self._last_tentacle.centre_rad
+        back = self._release_distance(pose, phi, centre) if math.cos(phi) > 0.0 else None
+        if back is None:
             return command, False
-        d = -self.RELEASE_M
+        d = -back
         self._release_joint = phi
-        self._release_centre = self._last_tentacle.centre_rad
+        self._release_centre = centre
         self._release = _Shift(pose.x_m, pose.y_m, pose.yaw_rad, d,
                                t + abs(d) / self.RELEASE_V_MPS + self.RELEASE_SLACK_S, 0.0)
         self.releases["started"] += 1
         return self._shift_command(d, command, self.RELEASE_V_MPS), True
+
+    def _release_distance(self, pose, phi_rad: float, centre_rad: float) -> float | None:
+        """How far the body must back to free the arm, by the map: the touched cells
+        within the arm's reach of the mount whose bearing lies from ``RELEASE_PAD_RAD``
+        beyond the caught joint angle ``phi_rad`` (the encoder reads the stall plus the
+        joint's creep past it, so what holds the arm lies a little further out) to the
+        sweep's centre are what holds it; the least multiple of ``RELEASE_STEP_M`` up to
+        ``RELEASE_MAX_M`` that takes every one of their centres beyond the arm's length
+        of the backed mount. None when no touched cell is there (nothing known holds the
+        arm) or none of those distances will do (a face the arm rests on)."""
+        tc = self.config.tentacle
+        g = self.world.geometry
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        mx = pose.x_m + c * tc.mount_x_m - s * tc.mount_y_m
+        my = pose.y_m + s * tc.mount_x_m + c * tc.mount_y_m
+        L = tc.arm_length_m
+        reach = L + g.resolution_m
+        ix, iy = g.world_to_cell(np.array([mx - reach, mx + reach]),
+                                 np.array([my - reach, my + reach]))
+        jx = np.arange(int(ix[0]), int(ix[1]) + 1)
+        jy = np.arange(int(iy[0]), int(iy[1]) + 1)
+        cx, cy = g.cell_centre(jx, jy)
+        occ = self.world.occupancy
+        rows, cols = np.nonzero(occ.window(jy, jx) > occ.l_occupied)
+        dx, dy = cx[cols] - mx, cy[rows] - my
+        b = (np.arctan2(dy, dx) - pose.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+        out = math.copysign(1.0, phi_rad - centre_rad)  # which side the arm is caught on
+        lo, hi = sorted((phi_rad + out * self.RELEASE_PAD_RAD, centre_rad))
+        hold = (np.hypot(dx, dy) <= reach) & (b >= lo) & (b <= hi)
+        if not hold.any():
+            return None
+        ax, ay = dx[hold], dy[hold]  # from the mount, world frame
+        n = math.floor(self.RELEASE_MAX_M / self.RELEASE_STEP_M + 1e-9)
+        for k in range(1, n + 1):
+            d = k * self.RELEASE_STEP_M
+            if np.all(np.hypot(ax + d * c, ay + d * s) > L):
+                return d
+        return None
 
     def _end_release(self, t_s: float, outcome: str) -> None:
         """The release under way ends at ``t_s`` (``outcome`` counted: "freed" or

@@ -15,7 +15,7 @@ from tacplan.errors import InputError
 from tacplan.local.arm_jam import JamParams, JamWatch
 from tacplan.sim.geometry import Scene
 from tacplan.sim.tentacle import Tentacle, TentacleParams
-from tacplan.types import SweepMode, TentacleCommand
+from tacplan.types import Pose2, RobotState, SweepMode, TentacleCommand
 
 DT = 1.0 / 83.0
 SWEEP = TentacleCommand(SweepMode.SWEEP, math.radians(90.0), 1.0, 0.0)
@@ -117,10 +117,9 @@ def test_the_simulated_arm_caught_behind_a_post_is_jammed_and_backing_frees_it(m
         assert math.degrees(max(late) - min(late)) < 30.0 and all(jammed[-40:])
 
 
-def _release_stack(monkeypatch, known_free: bool = False):
-    """A layered stack with the body guard (as explore's) and the arm release; the policy
-    drives on at 0.2 m/s. The map is unknown (the guard holds the body for the arm) or,
-    with ``known_free``, all confirmed free (nothing to wait for)."""
+def _release_stack(monkeypatch):
+    """A layered stack with the body guard (as explore's) and the arm release on an
+    unknown map; the policy drives on at 0.2 m/s."""
     from tacplan.local.body_guard import BodyGuard, GuardParams
     from tests.test_stack import fixed_decision, make_stack
     stack = make_stack("layered-dstar")
@@ -130,11 +129,26 @@ def _release_stack(monkeypatch, known_free: bool = False):
                             (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
                             GuardParams(reverse_blind_cells=None, turn_radps=0.6,
                                         sense_wait_s=60.0))
-    if known_free:
-        stack.world.mark_free(np.arange(stack.world.geometry.size), -1.0)
     stack.arm_release = JamWatch()
     monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
     return stack
+
+
+def _touch_from_mount(stack, pose, bearing_deg: float, dist_m: float
+                      ) -> tuple[float, float]:
+    """Mark OCCUPIED the cell ``dist_m`` from the tentacle mount at ``bearing_deg`` off the
+    body axis (what holds the arm); returns that cell's centre."""
+    tc = DEFAULT.tentacle
+    c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    mx = pose.x_m + c * tc.mount_x_m - s * tc.mount_y_m
+    my = pose.y_m + s * tc.mount_x_m + c * tc.mount_y_m
+    a = pose.yaw_rad + math.radians(bearing_deg)
+    g = stack.world.geometry
+    ix, iy = g.world_to_cell(np.array([mx + dist_m * math.cos(a)]),
+                             np.array([my + dist_m * math.sin(a)]))
+    stack.world.occupancy.add(np.array([int(iy[0]) * g.nx + int(ix[0])]), 4.0)
+    cx, cy = g.cell_centre(ix, iy)
+    return float(cx[0]), float(cy[0])
 
 
 @pytest.mark.parametrize("joint_deg", [-85.0, 80.0, -70.0])
@@ -142,11 +156,12 @@ def test_the_stack_backs_a_jammed_arm_away_then_hands_back(monkeypatch, joint_de
     """The policy drives on at 0.2 m/s; the joint held on one side of the sensing sweep
     for the watch's window, ahead of its lateral line: the stack backs straight (limit
     ``release``); a joint that moves 30° further out is not freed, one that comes 30° back
-    toward the centre is, and the stack's own command goes out again."""
+    toward the centre is, and the stack's own command goes out again. What holds it is
+    a touched cell at the rim of the arm's reach, between it and the sweep's centre."""
     from tacplan.stack import Stack
-    from tacplan.types import Pose2, RobotState
     stack = _release_stack(monkeypatch)
     pose = Pose2(1.0, 1.0, 0.3)
+    _touch_from_mount(stack, pose, math.copysign(60.0, joint_deg), 0.345)  # at the rim
     j = math.radians(joint_deg)
     sources = []
     for k in range(int(1.5 / DT)):
@@ -164,27 +179,39 @@ def test_the_stack_backs_a_jammed_arm_away_then_hands_back(monkeypatch, joint_de
     assert res.command.v_mps != pytest.approx(-Stack.RELEASE_V_MPS)  # the stack's own
 
 
-@pytest.mark.parametrize("joint_deg,known_free", [(120.0, False), (-130.0, False),
-                                                  (95.0, False), (-85.0, True)])
-def test_an_arm_caught_behind_its_lateral_line_or_not_needed_is_left(monkeypatch, joint_deg,
-                                                                    known_free):
-    """Jammed behind the joint's lateral line (dragged along a side wall), or jammed with
-    nothing unconfirmed for the guard to wait on: no release."""
-    from tacplan.types import Pose2, RobotState
-    stack = _release_stack(monkeypatch, known_free)
+@pytest.mark.parametrize("joint_deg,held_m", [(120.0, 0.345), (-130.0, 0.345),
+                                              (95.0, 0.345), (-85.0, None), (-85.0, 0.15)])
+def test_an_arm_that_backing_would_not_free_is_left(monkeypatch, joint_deg, held_m):
+    """No release when the arm is jammed behind the joint's lateral line (dragged along a
+    side wall), with nothing touched that holds it, or held by a touched cell 0.15 m out
+    (a face the longest backing leaves in reach)."""
+    stack = _release_stack(monkeypatch)
+    pose = Pose2(1.0, 1.0, 0.3)
+    if held_m is not None:
+        _touch_from_mount(stack, pose, math.copysign(60.0, joint_deg), held_m)
     j = math.radians(joint_deg)
     for k in range(int(3.0 / DT)):
-        res = stack.tick(RobotState(k * DT, Pose2(1.0, 1.0, 0.3), 0.0, 0.0, j), [])
+        res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j), [])
         assert res.limit.source != "release"
     assert stack.releases["started"] == 0
 
 
-def test_a_release_ends_at_its_distance_and_waits_before_the_next(monkeypatch):
-    """Still jammed after backing ``RELEASE_M``: the release ends ("ended"); back where it
-    was caught (the policy drove it there again), the next one waits ``RELEASE_GAP_S``."""
+@pytest.mark.parametrize("bearing_deg,dist_m", [(-60.0, 0.345), (-80.0, 0.31),
+                                                 (-70.0, 0.27)])
+def test_a_release_backs_as_far_as_the_map_says_then_waits(monkeypatch, bearing_deg, dist_m):
+    """Still jammed after the backing: the release ends ("ended") when the cell that held
+    the arm is out of reach — backed by the least multiple of ``RELEASE_STEP_M`` that
+    takes the cell's centre beyond the arm's length of the mount (brute force here);
+    back where it was caught (the policy drove it there again), the next one waits
+    ``RELEASE_GAP_S``."""
     from tacplan.stack import Stack
-    from tacplan.types import Pose2, RobotState
     stack = _release_stack(monkeypatch)
+    tc = DEFAULT.tentacle
+    hx, hy = _touch_from_mount(stack, Pose2(1.0, 1.0, 0.0), bearing_deg, dist_m)
+    want = next(k * Stack.RELEASE_STEP_M for k in range(1, 100)
+                if math.hypot(hx - (1.0 + tc.mount_x_m - k * Stack.RELEASE_STEP_M),
+                              hy - 1.0) > tc.arm_length_m)
+    assert want <= Stack.RELEASE_MAX_M
     j = math.radians(-85.0)
     x = 1.0
     for k in range(int(8.0 / DT)):
@@ -194,7 +221,7 @@ def test_a_release_ends_at_its_distance_and_waits_before_the_next(monkeypatch):
         if stack.releases["ended"]:
             break
     assert stack.releases == {"started": 1, "freed": 0, "ended": 1}
-    assert x == pytest.approx(1.0 - Stack.RELEASE_M, abs=0.01)
+    assert 1.0 - x == pytest.approx(want, abs=0.006)
     k0 = k
     nxt = None
     for k in range(k0 + 1, k0 + int(6.0 / DT)):
