@@ -496,7 +496,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       :mod:`tacplan.local.maneuver`, before the trail recovery), ``turn_room`` (a turn
       in place the guards keep refusing first shifts straight to where it is clear,
       :meth:`Stack._turn_room`), ``pivot_strict`` (the pivot guard's turns also pass the
-      body guard's check), ``guard_turn_hold`` (the body guard's ``turn_hold_s``).
+      body guard's check), ``guard_turn_hold`` (the body guard's ``turn_hold_s``),
+      ``arm_release`` (a jammed arm freed by backing the body, :meth:`Stack._release_arm`;
+      dog-leg 29–35/40 against 28/40 by version, room 30–33/40 against 36/40: off).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
