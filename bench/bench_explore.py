@@ -136,6 +136,7 @@ def _trial(spec: ExploreSpecIn, cfg: Config, png: Path | None) -> dict:
             "time_to_egress_s": m.time_to_egress_s, "path_ratio": m.path_ratio,
             "explored_area_m2": m.explored_area_m2,
             "contacts_per_m": m.base.contacts_per_m, "distance_m": m.base.distance_m,
+            "arm_jammed_s": m.arm_jammed_s,
             "sim_s": res.sim_time_s, "end_xy": [float(v) for v in res.true_xy[-1, 1:]],
             "wall_s": time.perf_counter() - t0,
             "last_limit": Counter(last).most_common(1)[0][0] if last else None}
@@ -234,8 +235,9 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"{row['course']:<14} seed {row['seed']:>2}: {row['end']:<15} "
                   f"t {row['sim_s']:6.1f} s  ratio {_fmt(row['path_ratio'])}  at "
-                  f"({row['end_xy'][0]:.2f}, {row['end_xy'][1]:.2f})  wall "
-                  f"{row['wall_s']:.0f} s  last {row['last_limit']}", flush=True)
+                  f"({row['end_xy'][0]:.2f}, {row['end_xy'][1]:.2f})  jammed "
+                  f"{row['arm_jammed_s']:5.1f} s  wall {row['wall_s']:.0f} s  last "
+                  f"{row['last_limit']}", flush=True)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)

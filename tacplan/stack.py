@@ -427,9 +427,13 @@ class Stack:
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
                  arm_release: JamWatch | None = None) -> None:
         self.config = config
-        # an arm caught behind an obstacle (its joint not following the sweep) is freed by
-        # moving the body along its axis (:meth:`_release_arm`)
-        self.arm_release = arm_release
+        # an arm caught behind an obstacle (its joint not following the sweep): always
+        # watched and timed (``jammed_s``); freed by backing the body (:meth:`_release_arm`)
+        # when a watch is given as ``arm_release``
+        self.arm_release = arm_release is not None
+        self.jam_watch = arm_release if arm_release is not None else JamWatch()
+        self.jammed_s = 0.0  # time the watch found the arm jammed (s)
+        self._jam_t: float | None = None  # the last tick's time
         self._release: _Shift | None = None
         self._release_after = -math.inf
         self._release_joint = math.nan  # where the arm was caught (rad)
@@ -589,8 +593,9 @@ class Stack:
                 command = (self._pivot_check(state, command) if recovering else
                            self._pivot_turn(state, command))
             shifting = releasing = False
-            if self.arm_release is not None:
-                command, releasing = self._release_arm(state, command, recovering)
+            jammed = self._watch_jam(state)
+            if self.arm_release:
+                command, releasing = self._release_arm(state, command, recovering, jammed)
                 if releasing:
                     limit = SpeedLimit(abs(command.v_mps), "release", "arm jammed")
             if self.turn_room and not releasing:
@@ -854,8 +859,19 @@ class Stack:
     RELEASE_GAP_S = 2.0
     RELEASE_FREED_RAD = math.radians(30.0)
 
-    def _release_arm(self, state: RobotState, command: Command, recovering: bool
-                     ) -> tuple[Command, bool]:
+    def _watch_jam(self, state: RobotState) -> bool:
+        """Feed the jam watch this tick's encoder angle under the sweep last commanded;
+        the time since the last tick counts to ``jammed_s`` when it finds the arm jammed."""
+        t = state.t_s
+        jammed = self._last_tentacle is not None and self.jam_watch.update(
+            t, state.joint_rad, self._last_tentacle)
+        if jammed and self._jam_t is not None:
+            self.jammed_s += max(t - self._jam_t, 0.0)
+        self._jam_t = t
+        return jammed
+
+    def _release_arm(self, state: RobotState, command: Command, recovering: bool,
+                     jammed: bool) -> tuple[Command, bool]:
         """Arm release (explore, ``arm_release``). When :class:`JamWatch` finds the joint
         caught on one side of its sweep (:mod:`tacplan.local.arm_jam`), the release starts
         if the arm points ahead of its lateral line (``cos φ > 0``: caught behind
@@ -875,11 +891,8 @@ class Stack:
         holds the body for unconfirmed ground (the arm needed): dog-leg 30/40 against
         35/40, room no better (docs/explore.md). Returns the command and whether it is a
         release."""
-        watch = self.arm_release
-        assert watch is not None
+        watch = self.jam_watch
         t, pose = state.t_s, state.odom
-        jammed = (self._last_tentacle is not None and
-                  watch.update(t, state.joint_rad, self._last_tentacle))
         sh = self._release
         if sh is not None:
             if recovering:
@@ -956,8 +969,7 @@ class Stack:
         self._release = None
         self._release_after = t_s + self.RELEASE_GAP_S
         self.releases[outcome] += 1
-        assert self.arm_release is not None
-        self.arm_release.reset()
+        self.jam_watch.reset()
 
     def _shift_command(self, d_m: float, command: Command, v_mps: float | None = None
                        ) -> Command:

@@ -220,6 +220,7 @@ def _explore(args: argparse.Namespace) -> int:
                  f"{m.shortest_egress_m:.2f} m, ratio {opt(m.path_ratio, '.2f')}"),
         ("explored area", f"{m.explored_area_m2:.2f} m² touch-confirmed free, "
                           f"{m.goals_chosen} frontier goals"),
+        ("arm jammed", f"{m.arm_jammed_s:.1f} s (joint not following its sweep)"),
         ("contacts per metre", f"{b.contacts_per_m:.2f} ({b.contact_onsets} onsets)"),
         ("policy latency", _latency(b.latency)),
         ("body collisions / faults", f"{b.body_collisions} / {dict(b.faults) or 'none'}"),

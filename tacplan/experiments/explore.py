@@ -25,7 +25,10 @@ Explore metrics (beside the usual ones, :class:`ExploreMetrics`):
 - ``path_ratio``: true distance travelled to egress / ``shortest_egress_m`` (≥ 1 up to
   discretisation; None without egress);
 - ``explored_area_m2``: touch-confirmed FREE cells of the final map × cell area;
-- ``contacts_per_m``: debounced contact onsets per metre travelled (as in every trial).
+- ``contacts_per_m``: debounced contact onsets per metre travelled (as in every trial);
+- ``arm_jammed_s``: the time the tentacle's joint did not follow its sweep (caught behind
+  an obstacle: :mod:`tacplan.local.arm_jam`, ``Stack.jammed_s``) — the ground ahead is
+  not sensed meanwhile.
 """
 
 from __future__ import annotations
@@ -390,6 +393,7 @@ class ExploreMetrics:
     path_ratio: float | None
     explored_area_m2: float
     goals_chosen: int
+    arm_jammed_s: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -408,7 +412,8 @@ class ExploreMetrics:
                         "path_ratio": num(self.path_ratio),
                         "explored_area_m2": self.explored_area_m2,
                         "contacts_per_m": num(self.base.contacts_per_m),
-                        "goals_chosen": self.goals_chosen}
+                        "goals_chosen": self.goals_chosen,
+                        "arm_jammed_s": self.arm_jammed_s}
         return d
 
 
@@ -682,7 +687,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
              shortest > 0 else None)
     metrics = ExploreMetrics(base, reached,
                              None if egress_t is None or t0 is None else egress_t - t0,
-                             shortest, ratio, explored, len(goals.history))
+                             shortest, ratio, explored, len(goals.history), stack.jammed_s)
     final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
                                            "seed": spec.seed, "lighting": spec.lighting,
                                            "task": "explore"})

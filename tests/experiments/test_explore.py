@@ -155,8 +155,10 @@ def _trial(name: str, seed: int, limit_s: float):
     m = res.metrics
     d = m.to_json_dict()
     assert set(d["explore"]) >= {"reached_egress", "time_to_egress_s", "shortest_egress_m",
-                                 "path_ratio", "explored_area_m2", "contacts_per_m"}
+                                 "path_ratio", "explored_area_m2", "contacts_per_m",
+                                 "arm_jammed_s"}
     assert m.explored_area_m2 > 0 and len(res.goals) > 0
+    assert 0.0 <= m.arm_jammed_s <= res.sim_time_s
     return res
 
 

@@ -129,7 +129,7 @@ def _release_stack(monkeypatch):
                             (tc.mount_x_m, tc.mount_y_m), tc.arm_length_m, math.radians(100),
                             GuardParams(reverse_blind_cells=None, turn_radps=0.6,
                                         sense_wait_s=60.0))
-    stack.arm_release = JamWatch()
+    stack.arm_release = True
     monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
     return stack
 
@@ -194,6 +194,8 @@ def test_an_arm_that_backing_would_not_free_is_left(monkeypatch, joint_deg, held
         res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j), [])
         assert res.limit.source != "release"
     assert stack.releases["started"] == 0
+    # the watch still times the jam: from the end of its first window on
+    assert stack.jammed_s == pytest.approx(3.0 - JamParams().window_s, abs=3 * DT)
 
 
 @pytest.mark.parametrize("bearing_deg,dist_m", [(-60.0, 0.345), (-80.0, 0.31),
