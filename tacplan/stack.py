@@ -933,12 +933,10 @@ class Stack:
         ``RELEASE_MAX_M`` that takes every one of their centres beyond the arm's length
         of the backed mount. None when no touched cell is there (nothing known holds the
         arm) or none of those distances will do (a face the arm rests on)."""
-        tc = self.config.tentacle
         g = self.world.geometry
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        mx = pose.x_m + c * tc.mount_x_m - s * tc.mount_y_m
-        my = pose.y_m + s * tc.mount_x_m + c * tc.mount_y_m
-        L = tc.arm_length_m
+        mx, my = self._kin.mount_world(pose)
+        L = self.config.tentacle.arm_length_m
         reach = L + g.resolution_m
         ix, iy = g.world_to_cell(np.array([mx - reach, mx + reach]),
                                  np.array([my - reach, my + reach]))

@@ -76,17 +76,17 @@ def test_bad_parameters_are_named(field, value):
         JamParams(**{field: value})
 
 
-def _caught() -> tuple[Tentacle, tuple[float, float]]:
+def _caught() -> Tentacle:
     """The simulated arm caught behind a rubble post: a 5 cm circle 0.38 m from the mount
     at −70° (its rim at 0.33 m, inside the 0.35 m reach), the joint started at −85°, past
-    it; the motor sweeps ±90° about the front. Returns the tentacle and the circle."""
+    it; the motor sweeps ±90° about the front."""
     cfg = DEFAULT.tentacle
     a = math.radians(-70.0)
     c = (cfg.mount_x_m + 0.38 * math.cos(a), cfg.mount_y_m + 0.38 * math.sin(a))
     t = Tentacle(Scene(np.zeros((0, 2)), np.zeros((0, 2)), np.array([c]), np.array([0.05])),
                  cfg, TentacleParams())
     t.joint = t.target = math.radians(-85.0)
-    return t, c
+    return t
 
 
 @pytest.mark.parametrize("move_m,freed", [(-0.10, True), (0.10, False), (0.0, False)])
@@ -95,7 +95,7 @@ def test_the_simulated_arm_caught_behind_a_post_is_jammed_and_backing_frees_it(m
     """The watch tells the caught arm from the encoder alone; moving the body the way the
     release does (in reverse: the arm points ahead of its lateral line) frees it, forward
     or standing does not."""
-    t, _ = _caught()
+    t = _caught()
     w = JamWatch()
     x = 0.0
     jammed, joints = [], []
@@ -109,7 +109,8 @@ def test_the_simulated_arm_caught_behind_a_post_is_jammed_and_backing_frees_it(m
     k2 = int(2.0 / DT)
     assert all(jammed[int(1.1 / DT):k2])  # caught: the joint stays behind the post
     assert math.degrees(max(joints[:k2]) - min(joints[:k2])) < 30.0  # of the 180° asked
-    assert math.cos(w.joint_mean() if not freed else joints[k2 - 1]) > 0  # -> reverse
+    caught_at = float(np.mean(joints[k2 - int(1.0 / DT):k2]))
+    assert math.cos(caught_at) > 0  # ahead of the lateral line: the release reverses
     late = joints[int(5.0 / DT):]
     if freed:
         assert math.degrees(max(late) - min(late)) > 120.0 and not any(jammed[-40:])
