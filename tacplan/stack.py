@@ -122,6 +122,7 @@ class TickResult:
     replan: PlanResult | None = None
     reflex: bool = False
     guard: GuardResult | None = None
+    jam_event: tuple[str, str] | None = None  # ("arm_jammed" | "arm_jam_end", detail)
 
 
 def clamp_command(cmd: Command, v_max_mps: float, omega_max_radps: float) -> Command:
@@ -434,6 +435,7 @@ class Stack:
         self.jam_watch = arm_release if arm_release is not None else JamWatch()
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
+        self._jam_since: float | None = None  # when the current jam was found
         self._release: _Shift | None = None
         self._release_after = -math.inf
         self._release_joint = math.nan  # where the arm was caught (rad)
@@ -530,7 +532,7 @@ class Stack:
         self._tick += 1
         rc = self.config.robot
         update = rays = guidance = decision = limit = gate_res = None
-        new_path = replan = guard_res = None
+        new_path = replan = guard_res = jam_event = None
         fault = None
         reflex = False
         try:
@@ -593,7 +595,7 @@ class Stack:
                 command = (self._pivot_check(state, command) if recovering else
                            self._pivot_turn(state, command))
             shifting = releasing = False
-            jammed = self._watch_jam(state)
+            jammed, jam_event = self._watch_jam(state)
             if self.arm_release:
                 command, releasing = self._release_arm(state, command, recovering, jammed)
                 if releasing:
@@ -645,7 +647,7 @@ class Stack:
             limit = SpeedLimit(0.0, "stack", "fault")
         return TickResult(command, update, rays, guidance, decision, limit, fault,
                           time.perf_counter_ns() - t0, gate_res, new_path, replan, reflex,
-                          guard_res)
+                          guard_res, jam_event)
 
     def _recover(self, t_s: float, pose, command: Command, limit: SpeedLimit
                  ) -> tuple[Command, SpeedLimit]:
@@ -859,16 +861,28 @@ class Stack:
     RELEASE_GAP_S = 2.0
     RELEASE_FREED_RAD = math.radians(30.0)
 
-    def _watch_jam(self, state: RobotState) -> bool:
+    def _watch_jam(self, state: RobotState) -> tuple[bool, tuple[str, str] | None]:
         """Feed the jam watch this tick's encoder angle under the sweep last commanded;
-        the time since the last tick counts to ``jammed_s`` when it finds the arm jammed."""
+        the time since the last tick counts to ``jammed_s`` when it finds the arm jammed.
+        Returns whether it is, and the event when that changed: ``arm_jammed`` (where the
+        joint is held, against the sweep asked) or ``arm_jam_end`` (how long it was)."""
         t = state.t_s
-        jammed = self._last_tentacle is not None and self.jam_watch.update(
-            t, state.joint_rad, self._last_tentacle)
+        tc = self._last_tentacle
+        jammed = tc is not None and self.jam_watch.update(t, state.joint_rad, tc)
         if jammed and self._jam_t is not None:
             self.jammed_s += max(t - self._jam_t, 0.0)
         self._jam_t = t
-        return jammed
+        event = None
+        if jammed and self._jam_since is None:
+            self._jam_since = t
+            assert tc is not None
+            event = ("arm_jammed", f"joint held at {math.degrees(self.jam_watch.joint_mean()):.0f}"
+                                   f" deg against a sweep of {math.degrees(tc.centre_rad):.0f}"
+                                   f" +- {math.degrees(abs(tc.amplitude_rad)):.0f} deg")
+        elif not jammed and self._jam_since is not None:
+            event = ("arm_jam_end", f"after {t - self._jam_since:.1f} s")
+            self._jam_since = None
+        return jammed, event
 
     def _release_arm(self, state: RobotState, command: Command, recovering: bool,
                      jammed: bool) -> tuple[Command, bool]:

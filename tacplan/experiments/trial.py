@@ -167,9 +167,10 @@ def course_world_and_stack(config: Config, course: Course, alg: Algorithm,
 def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
                 samples: list[TactileSample], res: TickResult) -> None:
     """Record what every task logs for one tick: samples, contacts, odometry and truth,
-    the command, the rays and their costs, the speed limit, replans and new paths, the
-    memory grid when due, the tick timing and any fault; and the operator's view of them
-    (:mod:`tacplan.live`: robot scene and pose, contacts, path, occupancy grid)."""
+    the command, the rays and their costs, the speed limit, replans and new paths, arm
+    jams as events (:meth:`tacplan.stack.Stack._watch_jam`), the memory grid when due,
+    the tick timing and any fault; and the operator's view of them (:mod:`tacplan.live`:
+    robot scene and pose, contacts, path, occupancy grid)."""
     t = state.t_s
     rec.tactile(samples)
     if res.update is not None:
@@ -190,6 +191,8 @@ def record_tick(rec: RunRecorder, world: WorldModel, state: RobotState,
     if res.replan is not None:
         rec.event(t, "replan", f"{res.replan.status.value} {res.replan.expansions} "
                                f"expansions {res.replan.time_ms:.2f} ms")
+    if res.jam_event is not None:  # the tentacle caught: the ground ahead goes unsensed
+        rec.event(t, *res.jam_event)
     if res.new_path is not None:
         rec.path(t, res.new_path)
         rec.operator.path(t, res.new_path)

@@ -191,12 +191,47 @@ def test_an_arm_that_backing_would_not_free_is_left(monkeypatch, joint_deg, held
     if held_m is not None:
         _touch_from_mount(stack, pose, math.copysign(60.0, joint_deg), held_m)
     j = math.radians(joint_deg)
+    events = []
     for k in range(int(3.0 / DT)):
         res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j), [])
         assert res.limit.source != "release"
+        if res.jam_event is not None:
+            events.append((k * DT, *res.jam_event))
     assert stack.releases["started"] == 0
     # the watch still times the jam: from the end of its first window on
     assert stack.jammed_s == pytest.approx(3.0 - JamParams().window_s, abs=3 * DT)
+    # ... and reports it once, where the joint is held; free again, its end and length
+    assert len(events) == 1 and events[0][1] == "arm_jammed"
+    assert events[0][0] == pytest.approx(JamParams().window_s, abs=3 * DT)
+    assert f"held at {joint_deg:.0f} deg" in events[0][2]
+    ends = []
+    for k in range(int(3.0 / DT), int(3.0 / DT) + 40):  # the joint follows the sweep again
+        a = math.sin(2 * math.pi * k * DT) * math.radians(90.0)
+        res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, a), [])
+        if res.jam_event is not None:
+            ends.append(res.jam_event)
+    assert len(ends) == 1 and ends[0][0] == "arm_jam_end"
+    lasted = float(ends[0][1].removeprefix("after ").removesuffix(" s"))
+    assert 3.0 - JamParams().window_s <= lasted <= 3.0 - JamParams().window_s + 40 * DT
+
+
+def test_a_jam_is_logged_as_an_event():
+    """record_tick (every task's logging: simulator trials, explore, Eleven) writes the
+    tick's jam event on ``/events``."""
+    from unittest.mock import MagicMock
+
+    from tacplan.experiments.trial import record_tick
+    from tacplan.stack import TickResult
+    from tacplan.types import Command
+    from tests.test_stack import make_world
+    rec = MagicMock()
+    rec.operator.due.return_value = False
+    rec.memory_due.return_value = False
+    res = TickResult(Command(0.0, 0.0), None, None, None, None, None, None, 1000,
+                     jam_event=("arm_jammed", "joint held at -85 deg"))
+    record_tick(rec, make_world(), RobotState(2.0, Pose2(0.0, 0.0, 0.0), 0.0, 0.0, 0.0), [],
+                res)
+    rec.event.assert_called_once_with(2.0, "arm_jammed", "joint held at -85 deg")
 
 
 @pytest.mark.parametrize("bearing_deg,dist_m", [(-60.0, 0.345), (-80.0, 0.31),
