@@ -436,6 +436,7 @@ class Stack:
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
         self._jam_since: float | None = None  # when the current jam was found
+        self._jam_last = -math.inf  # the last tick it was jammed
         self._release: _Shift | None = None
         self._release_after = -math.inf
         self._release_joint = math.nan  # where the arm was caught (rad)
@@ -861,11 +862,17 @@ class Stack:
     RELEASE_GAP_S = 2.0
     RELEASE_FREED_RAD = math.radians(30.0)
 
+    #: :meth:`_watch_jam`: a jam ends (as an event) after this long not jammed (s).
+    JAM_END_S = 1.0
+
     def _watch_jam(self, state: RobotState) -> tuple[bool, tuple[str, str] | None]:
         """Feed the jam watch this tick's encoder angle under the sweep last commanded;
         the time since the last tick counts to ``jammed_s`` when it finds the arm jammed.
         Returns whether it is, and the event when that changed: ``arm_jammed`` (where the
-        joint is held, against the sweep asked) or ``arm_jam_end`` (how long it was)."""
+        joint is held, against the sweep asked) or, once it has not been jammed for
+        ``JAM_END_S`` (the sensing sweep changes every tick, and the watch's verdict with
+        it: a dog-leg run had 143 events without this), ``arm_jam_end`` (how long it
+        was)."""
         t = state.t_s
         tc = self._last_tentacle
         jammed = tc is not None and self.jam_watch.update(t, state.joint_rad, tc)
@@ -873,14 +880,17 @@ class Stack:
             self.jammed_s += max(t - self._jam_t, 0.0)
         self._jam_t = t
         event = None
-        if jammed and self._jam_since is None:
-            self._jam_since = t
-            assert tc is not None
-            event = ("arm_jammed", f"joint held at {math.degrees(self.jam_watch.joint_mean()):.0f}"
-                                   f" deg against a sweep of {math.degrees(tc.centre_rad):.0f}"
-                                   f" +- {math.degrees(abs(tc.amplitude_rad)):.0f} deg")
-        elif not jammed and self._jam_since is not None:
-            event = ("arm_jam_end", f"after {t - self._jam_since:.1f} s")
+        if jammed:
+            if self._jam_since is None:
+                self._jam_since = t
+                assert tc is not None
+                event = ("arm_jammed",
+                         f"joint held at {math.degrees(self.jam_watch.joint_mean()):.0f} deg "
+                         f"against a sweep of {math.degrees(tc.centre_rad):.0f} +- "
+                         f"{math.degrees(abs(tc.amplitude_rad)):.0f} deg")
+            self._jam_last = t
+        elif self._jam_since is not None and t - self._jam_last >= self.JAM_END_S:
+            event = ("arm_jam_end", f"after {self._jam_last - self._jam_since:.1f} s")
             self._jam_since = None
         return jammed, event
 

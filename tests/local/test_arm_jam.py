@@ -205,12 +205,14 @@ def test_an_arm_that_backing_would_not_free_is_left(monkeypatch, joint_deg, held
     assert events[0][0] == pytest.approx(JamParams().window_s, abs=3 * DT)
     assert f"held at {joint_deg:.0f} deg" in events[0][2]
     ends = []
-    for k in range(int(3.0 / DT), int(3.0 / DT) + 40):  # the joint follows the sweep again
+    from tacplan.stack import Stack
+    k0 = int(3.0 / DT)
+    for k in range(k0, k0 + int((Stack.JAM_END_S + 1.0) / DT)):  # the sweep followed again
         a = math.sin(2 * math.pi * k * DT) * math.radians(90.0)
         res = stack.tick(RobotState(k * DT, pose, 0.0, 0.0, a), [])
         if res.jam_event is not None:
             ends.append(res.jam_event)
-    assert len(ends) == 1 and ends[0][0] == "arm_jam_end"
+    assert len(ends) == 1 and ends[0][0] == "arm_jam_end"  # once, after JAM_END_S
     lasted = float(ends[0][1].removeprefix("after ").removesuffix(" s"))
     assert 3.0 - JamParams().window_s <= lasted <= 3.0 - JamParams().window_s + 40 * DT
 
