@@ -412,6 +412,11 @@ class _Shift(NamedTuple):
     until_s: float
     sign: float
 
+    def done_m(self, pose) -> float:
+        """How far along the body axis of the start the body at ``pose`` has come (m)."""
+        return (pose.x_m - self.x0) * math.cos(self.yaw0) + \
+            (pose.y_m - self.y0) * math.sin(self.yaw0)
+
 
 class Stack:
     """The tactile stack for one run: world model, local policy, path guide, and — when
@@ -426,13 +431,13 @@ class Stack:
                  recovery_guarded: bool = False,
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
-                 arm_release: JamWatch | None = None) -> None:
+                 arm_release: bool = False) -> None:
         self.config = config
         # an arm caught behind an obstacle (its joint not following the sweep): always
-        # watched and timed (``jammed_s``); freed by backing the body (:meth:`_release_arm`)
-        # when a watch is given as ``arm_release``
-        self.arm_release = arm_release is not None
-        self.jam_watch = arm_release if arm_release is not None else JamWatch()
+        # watched and timed (``jammed_s``); with ``arm_release`` freed by backing the body
+        # (:meth:`_release_arm`)
+        self.arm_release = arm_release
+        self.jam_watch = JamWatch()
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
         self._jam_since: float | None = None  # when the current jam was found
@@ -818,8 +823,7 @@ class Stack:
         pose = state.odom
         sh = self._shift
         if sh is not None:
-            done = (pose.x_m - sh.x0) * math.cos(sh.yaw0) + (pose.y_m - sh.y0) * math.sin(sh.yaw0)
-            if abs(done) < abs(sh.d_m) - 0.005 and t < sh.until_s:
+            if abs(sh.done_m(pose)) < abs(sh.d_m) - 0.005 and t < sh.until_s:
                 return self._shift_command(sh.d_m, command), True
             self._end_shift(t, "done" if t < sh.until_s else "cancelled")
             self._pivot_sign, self._pivot_t_s = sh.sign, t  # turn the way found clear
@@ -922,11 +926,10 @@ class Stack:
             if recovering:
                 self._end_release(t, "ended")
                 return command, False
-            done = (pose.x_m - sh.x0) * math.cos(sh.yaw0) + (pose.y_m - sh.y0) * math.sin(sh.yaw0)
             back = math.copysign(1.0, self._release_centre - self._release_joint)
             if back * (state.joint_rad - self._release_joint) >= self.RELEASE_FREED_RAD:
                 outcome = "freed"
-            elif abs(done) < abs(sh.d_m) - 0.005 and t < sh.until_s:
+            elif abs(sh.done_m(pose)) < abs(sh.d_m) - 0.005 and t < sh.until_s:
                 return self._shift_command(sh.d_m, command, self.RELEASE_V_MPS), True
             else:
                 outcome = "ended"

@@ -54,7 +54,6 @@ from tacplan.experiments.trial import (
     trial_spec,
 )
 from tacplan.live import LiveOptions
-from tacplan.local.arm_jam import JamWatch
 from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.maneuver import ManeuverPlanner
 from tacplan.local.mpc_gate import make_gate
@@ -586,7 +585,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  if spec.maneuver else None, turn_room=spec.turn_room,
                  pivot_strict=spec.pivot_strict,
                  mid_arm_triangulate=spec.mid_arm_triangulate,
-                 arm_release=JamWatch() if spec.arm_release else None), goals
+                 arm_release=spec.arm_release), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

@@ -52,45 +52,64 @@ class JamParams:
 
 
 class JamWatch:
-    """Watches the joint encoder against the sweep command (module docstring)."""
+    """Watches the joint encoder against the sweep command (module docstring). The
+    window's span and mean are kept as it slides (monotonic deques for its least and
+    greatest reading, a running sum): O(1) a tick on average, as the stack runs it on
+    every tick."""
 
     def __init__(self, params: JamParams | None = None) -> None:
         self.params = params if params is not None else JamParams()
         self._hist: deque[tuple[float, float]] = deque()  # (t, joint)
+        self._lo: deque[tuple[int, float]] = deque()  # (seq, joint), joints increasing
+        self._hi: deque[tuple[int, float]] = deque()  # (seq, joint), joints decreasing
+        self._seq = 0  # readings since the last reset; the oldest kept is seq − len
+        self._sum = 0.0
         self._since: float | None = None  # the oldest time of the current sweep command
-        self._cmd: tuple[float, float] | None = None  # (centre, amplitude) of that command
 
     def reset(self) -> None:
         """Forget the history (a jam must then build up a whole window again)."""
         self._hist.clear()
+        self._lo.clear()
+        self._hi.clear()
+        self._seq = 0
+        self._sum = 0.0
         self._since = None
-        self._cmd = None
 
     def update(self, t_s: float, joint_rad: float, command: TentacleCommand) -> bool:
         """Add the encoder reading at ``t_s`` taken under ``command`` (the sweep the motor
         was following); True when the arm is jammed."""
         p = self.params
-        if not (command.mode is SweepMode.SWEEP and
-                abs(command.amplitude_rad) >= p.min_amplitude_rad and
+        amp = abs(command.amplitude_rad)
+        if not (command.mode is SweepMode.SWEEP and amp >= p.min_amplitude_rad and
                 math.isfinite(joint_rad)):
             self.reset()
             return False
         if self._since is None:
             self._since = t_s
-        self._cmd = (command.centre_rad, abs(command.amplitude_rad))
-        hist = self._hist
+        hist, lo, hi = self._hist, self._lo, self._hi
         hist.append((t_s, joint_rad))
-        while hist and t_s - hist[0][0] > p.window_s:
-            hist.popleft()
+        self._sum += joint_rad
+        while lo and lo[-1][1] >= joint_rad:
+            lo.pop()
+        lo.append((self._seq, joint_rad))
+        while hi and hi[-1][1] <= joint_rad:
+            hi.pop()
+        hi.append((self._seq, joint_rad))
+        self._seq += 1
+        while t_s - hist[0][0] > p.window_s:
+            self._sum -= hist.popleft()[1]
+        first = self._seq - len(hist)
+        while lo[0][0] < first:
+            lo.popleft()
+        while hi[0][0] < first:
+            hi.popleft()
         if t_s - self._since < p.window_s:
             return False
-        js = [j for _, j in hist]
-        centre, amp = self._cmd
-        span = max(js) - min(js)
-        mean = sum(js) / len(js)
-        return span < p.span_frac * 2.0 * amp and abs(mean - centre) > p.off_frac * amp
+        span = hi[0][1] - lo[0][1]
+        mean = self._sum / len(hist)
+        return span < p.span_frac * 2.0 * amp and abs(mean - command.centre_rad) > \
+            p.off_frac * amp
 
     def joint_mean(self) -> float:
         """The mean encoder angle over the window (NaN when empty): where the arm is."""
-        hist = self._hist
-        return sum(j for _, j in hist) / len(hist) if hist else math.nan
+        return self._sum / len(self._hist) if self._hist else math.nan

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tacplan.config import DEFAULT
@@ -56,6 +56,51 @@ def test_a_joint_held_on_one_side_is_jammed_after_a_window(amp, centre, off, sid
         assert all(v == expect for v in got[first + 1:])
         if expect:
             assert w.joint_mean() == pytest.approx(held, abs=math.radians(2.0))
+
+
+def _naive_jam(readings, p: JamParams) -> list[bool]:
+    """The watch's rule recomputed from scratch at every reading (the oracle): the readings
+    since the last non-qualifying command, those within ``window_s`` of the newest."""
+    out, since, kept = [], None, []
+    for t, j, cmd in readings:
+        amp = abs(cmd.amplitude_rad)
+        if not (cmd.mode is SweepMode.SWEEP and amp >= p.min_amplitude_rad):
+            out.append(False)
+            since, kept = None, []
+            continue
+        since = t if since is None else since
+        kept = [(tk, jk) for tk, jk in [*kept, (t, j)] if t - tk <= p.window_s]
+        js = [jk for _, jk in kept]
+        out.append(t - since >= p.window_s and
+                   max(js) - min(js) < p.span_frac * 2 * amp and
+                   abs(sum(js) / len(js) - cmd.centre_rad) > p.off_frac * amp)
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(segments=st.lists(st.tuples(st.sampled_from(["wide", "left", "narrow", "hold"]),
+                                   st.floats(0.1, 2.5), st.floats(-1.9, 1.9),
+                                   st.floats(0.0, 0.6)),
+                         min_size=1, max_size=6),
+       seed=st.integers(0, 2**31 - 1))
+@example(segments=[("wide", 1.5, -1.7, 0.0), ("wide", 2.0, -0.85, 0.0)], seed=0)  # old min
+@example(segments=[("wide", 1.5, 1.7, 0.0), ("wide", 2.0, 0.85, 0.0)], seed=0)  # old max
+def test_the_sliding_window_matches_a_recount(segments, seed):
+    """The watch's incremental span and mean give the verdicts of recounting the window at
+    every reading: segments of one command each, the joint held near an angle with some
+    scatter, readings at jittered tick intervals."""
+    rng = np.random.default_rng(seed)
+    cmds = {"wide": SWEEP, "left": TentacleCommand(SweepMode.SWEEP, 0.8, 1.0, 0.5),
+            "narrow": TentacleCommand(SweepMode.SWEEP, 0.2, 1.0, 0.0),
+            "hold": TentacleCommand(SweepMode.HOLD, centre_rad=0.3)}
+    t, readings = 0.0, []
+    for c, dur, held, scatter in segments:
+        end = t + dur
+        while t < end:
+            t += DT * rng.uniform(0.5, 1.5)
+            readings.append((t, held + scatter * rng.standard_normal(), cmds[c]))
+    w = JamWatch()
+    assert [w.update(*r) for r in readings] == _naive_jam(readings, JamParams())
 
 
 def test_a_hold_or_a_narrow_sweep_resets_the_window():
