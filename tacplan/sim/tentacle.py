@@ -33,6 +33,13 @@ Model (noise-free; the sensors add noise, see :mod:`tacplan.sim.sensors`):
    FSR feels only ``min(mid_force_ratio·k·δ, mid_force_max_n)`` — little force, below a
    contact threshold by default; the arc tip then is not on geometry, by design.
 5. **Stowed** arm: folded along the body; never in contact; φ → 0, β = 0, F = 0.
+6. **Joint stop.** The encoder never reads past ``±joint_limit_rad``. When the body's motion
+   pushes the arm past the stop (2.'s push out of a blocked interval), or the tip's creep would
+   carry the joint past it, the joint holds at the stop and the arm bends on: the geometry
+   (where the arm touches, the force) is that of the straight arm at φ_c, and the reading is
+   the stop with the bend that puts the arc tip back on the touched wall or circle (tip
+   contact, solved as in 3.), else ``β = 2(φ_c − stop)`` added to 4.'s bend (the arc's chord
+   along φ_c). The arm stays caught until the geometry lets it go.
 
 Frames: the joint angle φ is relative to body forward (CCW positive); the bend β is CCW
 positive in the arm frame; positions are world-frame metres.
@@ -307,29 +314,49 @@ class Tentacle:
         dist, tip, kind, index = end
         theta_c = yaw_rad + phi_c
         k = self.p.overtravel_stiffness_n_per_rad
+        lim = self.p.joint_limit_rad
         if not tip:
             bend = -side * min(self.p.mid_bend_ratio * overtravel, self.p.bend_max_rad)
             force = min(self.p.mid_force_ratio * k * overtravel, self.p.mid_force_max_n)
             tx = mx + dist * math.cos(theta_c)
             ty = my + dist * math.sin(theta_c)
+            if abs(phi_c) > lim:  # 6.: held at the stop, the arm bent past it
+                stop = math.copysign(lim, phi_c)
+                bend = min(max(bend + 2.0 * (phi_c - stop), -self.p.bend_max_rad),
+                           self.p.bend_max_rad)
+                return ArmReading(stop, bend, force, "mid", tx, ty, psi)
             return ArmReading(phi_c, bend, force, "mid", tx, ty, psi)
         force = k * overtravel
         eta = min(self.p.creep_ratio * overtravel, self.p.creep_max_rad)
-        solved = self._slide(mx, my, theta_c, side, eta, kind, index) if eta > 0 else None
+        joint = phi_c + side * eta
+        if abs(joint) <= lim:
+            solved = self._slide(mx, my, theta_c + side * eta, side, eta, kind, index) \
+                if eta > 0 else None
+            if solved is not None:
+                bend, tx, ty = solved
+                return ArmReading(joint, bend, force, "tip", tx, ty, psi)
+            if abs(phi_c) <= lim:
+                tx = mx + self.length_m * math.cos(theta_c)
+                ty = my + self.length_m * math.sin(theta_c)
+                return ArmReading(phi_c, 0.0, force, "tip", tx, ty, psi)
+        # 6.: held at the stop, the arm bends back to the surface
+        stop = math.copysign(lim, joint if abs(joint) > lim else phi_c)
+        solved = self._slide(mx, my, yaw_rad + stop, side, side * (stop - phi_c), kind, index)
         if solved is None:
+            bend = min(max(2.0 * (phi_c - stop), -self.p.bend_max_rad), self.p.bend_max_rad)
             tx = mx + self.length_m * math.cos(theta_c)
             ty = my + self.length_m * math.sin(theta_c)
-            return ArmReading(phi_c, 0.0, force, "tip", tx, ty, psi)
+            return ArmReading(stop, bend, force, "tip", tx, ty, psi)
         bend, tx, ty = solved
-        return ArmReading(phi_c + side * eta, bend, force, "tip", tx, ty, psi)
+        return ArmReading(stop, bend, force, "tip", tx, ty, psi)
 
     # --- tip sliding ------------------------------------------------------------------
-    def _slide(self, mx: float, my: float, theta_c: float, side: float, eta: float,
+    def _slide(self, mx: float, my: float, th: float, side: float, eta: float,
                kind: int, index: int) -> tuple[float, float, float] | None:
-        """Bend β (and tip point) putting the arc tip of an arm whose joint crept ``eta``
-        past the stall angle back on the touched feature; None if it leaves the feature."""
+        """Bend β (and tip point) putting the arc tip of an arm whose joint points at world
+        angle ``th``, ``eta`` into the touched feature on the ``side`` it came from, back on
+        the feature (β = −side·u, 0 ≤ u ≤ 2η); None if it leaves the feature."""
         L = self.length_m
-        th = theta_c + side * eta
         sc = self.scene
 
         def tip(u: float) -> tuple[float, float]:

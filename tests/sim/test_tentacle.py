@@ -154,6 +154,7 @@ def test_contacts_lie_on_the_true_geometry(course):
             if sc.box_collides(px, py, yaw + w * k * DT, 0.225, 0.14):
                 break
             r = t.step(px, py, yaw + w * k * DT, cmd, DT)
+            assert abs(r.joint_rad) <= TentacleParams().joint_limit_rad + 1e-12
             if r.force_n > 0.5:
                 loaded += 1
                 c_, s_ = math.cos(yaw + w * k * DT), math.sin(yaw + w * k * DT)
@@ -176,3 +177,38 @@ def test_params_from_dict_validates():
         TentacleParams.from_dict({"creep_ratio": float("nan")})
     with pytest.raises(InputError, match="must be a number"):
         TentacleParams.from_dict({"creep_ratio": "x"})
+
+
+@pytest.mark.parametrize("r_post", [0.02, 0.05, 0.12])
+def test_the_joint_never_reads_past_its_stop_and_a_held_tip_stays_on_the_surface(r_post):
+    """A post beside the front, the arm caught behind it (between the post and the -100°
+    stop) while the body drives on: the post pushes the straight arm past the stop. The
+    encoder holds at the stop, the bend takes the rest, and every loaded tip reading's arc
+    tip (the world model's kinematics) lies on the post within 3 mm; driving on far enough,
+    the arm comes free."""
+    cfg, p = DEFAULT.tentacle, TentacleParams()
+    a = math.radians(-80.0)
+    d = 0.33 + r_post  # the rim 2 cm inside the 0.35 m reach
+    c = (cfg.mount_x_m + d * math.cos(a), cfg.mount_y_m + d * math.sin(a))
+    t = Tentacle(Scene(np.zeros((0, 2)), np.zeros((0, 2)), np.array([c]),
+                       np.array([r_post])), cfg, p)
+    t.joint = t.target = math.radians(-99.0)
+    sweep = TentacleCommand(SweepMode.SWEEP, math.radians(90), 1.0, 0.0)
+    past = held = loaded = 0
+    for k in range(int(6.0 / DT)):
+        x = 0.05 * k * DT  # forward: the post moves back, toward and past the stop
+        r = t.step(x, 0.0, 0.0, sweep, DT)
+        assert abs(r.joint_rad) <= p.joint_limit_rad + 1e-12
+        assert abs(r.bend_rad) <= p.bend_max_rad + 1e-12
+        past += t.joint < -p.joint_limit_rad - 1e-9  # the straight arm is past the stop
+        if r.contact != "none" and r.joint_rad == -p.joint_limit_rad:
+            held += 1
+            assert r.bend_rad < 0  # bent on, backward
+        if r.force_n > 0.5:
+            loaded += 1
+            rx, ry = KIN.tip_robot(r.joint_rad, r.bend_rad)
+            dist = math.hypot(x + float(rx) - c[0], float(ry) - c[1]) - r_post
+            assert abs(dist) < 3e-3
+            assert math.hypot(x + float(rx) - r.touch_x_m, float(ry) - r.touch_y_m) < 3e-3
+    assert past > 10 and held > 10 and loaded > 10
+    assert r.contact == "none"  # the post has left the reach
