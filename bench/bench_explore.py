@@ -11,7 +11,7 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--ahead DEG|off]
-[--[no-]arm-release]
+[--[no-]arm-release] [--[no-]jam-blind]
 [--config FILE]
 [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
@@ -101,6 +101,7 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("hold_near", args.hold_near),
                               ("ahead_deg", args.ahead),
                               ("arm_release", args.arm_release),
+                              ("jam_blind", args.jam_blind),
                               ("inflation_m", args.inflation),
                               ("path_clearance_m", args.path_clearance),
                               ("path_clearance_cost", args.path_clearance_cost),
@@ -203,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.ahead_deg (near frontiers ahead, pushed out)")
     ap.add_argument("--arm-release", action=on_off, default=None,
                     help="ExploreSpecIn.arm_release (a jammed arm freed by a body shift)")
+    ap.add_argument("--jam-blind", action=on_off, default=None,
+                    help="ExploreSpecIn.jam_blind (a jammed arm confirms nothing)")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")
     ap.add_argument("--lean", action=on_off, default=None, help="ExploreSpecIn.sense_lean")
     ap.add_argument("--mid-arm", type=float, nargs=2, default=None,

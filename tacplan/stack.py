@@ -431,12 +431,16 @@ class Stack:
                  recovery_guarded: bool = False,
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
-                 arm_release: bool = False) -> None:
+                 arm_release: bool = False, jam_blind: bool = False) -> None:
         self.config = config
         # an arm caught behind an obstacle (its joint not following the sweep): always
         # watched and timed (``jammed_s``); with ``arm_release`` freed by backing the body
         # (:meth:`_release_arm`)
         self.arm_release = arm_release
+        # with ``jam_blind`` the body guard takes a jammed arm for a blind one: while the
+        # watch finds it caught, the body moves over confirmed ground only
+        # (:attr:`BodyGuard.arm_jammed`)
+        self.jam_blind = jam_blind
         self.jam_watch = JamWatch()
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
@@ -621,6 +625,7 @@ class Stack:
                 command = Command(command.v_mps, command.omega_radps,
                                   self.lean_sweep(decision.rel_heading_rad))
             if self.guard is not None:
+                self.guard.arm_jammed = self.jam_blind and jammed
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps,
                                               substitute=self._maneuver_run is None and

@@ -321,6 +321,7 @@ class ExploreSpecIn:
     hold_near: bool = False  # FrontierGoals: a goal nearer than min_distance_m is kept
     ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
     arm_release: bool = False  # a jammed arm (joint not following the sweep) is freed
+    jam_blind: bool = False  # while the arm is jammed the body guard allows no unknown cell
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -502,7 +503,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       :meth:`Stack._turn_room`), ``pivot_strict`` (the pivot guard's turns also pass the
       body guard's check), ``guard_turn_hold`` (the body guard's ``turn_hold_s``),
       ``arm_release`` (a jammed arm freed by backing the body, :meth:`Stack._release_arm`;
-      dog-leg 29–35/40 against 28/40 by version, room 30–33/40 against 36/40: off).
+      dog-leg 29–35/40 against 28/40 by version, room 30–33/40 against 36/40: off),
+      ``jam_blind`` (while the jam watch finds the arm caught, the body guard lets the body
+      sweep no unconfirmed cell: :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
@@ -585,7 +588,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  if spec.maneuver else None, turn_room=spec.turn_room,
                  pivot_strict=spec.pivot_strict,
                  mid_arm_triangulate=spec.mid_arm_triangulate,
-                 arm_release=spec.arm_release), goals
+                 arm_release=spec.arm_release, jam_blind=spec.jam_blind), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

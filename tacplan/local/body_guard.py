@@ -193,6 +193,9 @@ class BodyGuard:
         self._held_sign = 0.0  # turn_hold_s: the direction of a substitute turned away
         self._held_until = -math.inf
         self.checks = 0
+        #: set by the stack while its jam watch finds the arm caught (``jam_blind``): the
+        #: arm confirms nothing then, so a motion may sweep no UNKNOWN cell at all
+        self.arm_jammed = False
 
     def check(self, pose: Pose2, v_mps: float, omega_radps: float, v0_mps: float = 0.0,
               w0_radps: float = 0.0) -> SweptCheck:
@@ -324,7 +327,10 @@ class BodyGuard:
         """No OCCUPIED swept cell and at most ``unknown_cells`` UNKNOWN ones (any number
         once the tentacle has been aimed at them for ``sense_wait_s``); with
         ``blind_cells`` set, also at most that many UNKNOWN cells the arm cannot reach;
-        reversing (``v_mps < 0``), also :meth:`reverse_ok`."""
+        reversing (``v_mps < 0``), also :meth:`reverse_ok`. While ``arm_jammed``, no
+        UNKNOWN cell at all: a caught arm confirms nothing, however long it is aimed."""
+        if self.arm_jammed:
+            return self._passable(c, v_mps) and c.unknown == 0
         return self._passable(c, v_mps) and (self._tolerate_unknown or
                                              c.unknown <= self.params.unknown_cells)
 

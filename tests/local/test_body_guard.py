@@ -440,3 +440,35 @@ def test_a_held_substitute_turn_does_not_swing_back_toward_the_touched_cell(hold
         assert ws[2] < 0 and ws[3] < 0
     with pytest.raises(InputError, match="turn_hold_s"):
         GuardParams(turn_hold_s=0.0)
+
+
+def test_a_jammed_arm_confirms_nothing_so_the_body_keeps_to_known_ground():
+    """``arm_jammed`` (the stack's jam watch, ``jam_blind``): a turn in place that swings
+    the front corners over unconfirmed ground goes out with a free arm (after the sensing
+    wait) but never while the arm is caught, whose substitutes sweep no unconfirmed cell;
+    confirmed ground ahead passes unchanged either way."""
+    pose = _trail(_guard(), 0.0, 0.6)
+
+    def guard() -> BodyGuard:
+        gd = _guard(GuardParams(sense_wait_s=1.0))
+        _trail(gd, 0.0, 0.6)
+        g = gd.world.geometry
+        xs, ys = np.meshgrid(np.linspace(0.0, 0.8, 33), np.linspace(-0.16, 0.16, 14))
+        ix, iy = g.world_to_cell(xs.ravel(), ys.ravel())
+        gd.world.mark_free(np.unique(g.flat(ix, iy)), -3.0)  # the lane ahead: confirmed
+        return gd
+
+    free, jam = guard(), guard()
+    jam.arm_jammed = True
+    for gd in (free, jam):
+        c = gd.check(pose, 0.2, 0.0)
+        assert c.occupied == 0 and c.unknown == 0
+        assert not gd.filter(0.0, pose, 0.0, 0.0, 0.2, 0.0).changed
+    turn = free.check(pose, 0.0, 1.0)
+    assert turn.occupied == 0 and turn.unknown > 0  # (and blind rear cells: allowed)
+    got = [free.filter(t, pose, 0.0, 0.0, 0.0, 1.0) for t in (0.1, 1.0, 1.5)]
+    assert not got[-1].changed  # sensed for the wait: it goes
+    for t in (0.1, 1.0, 1.5, 3.0):
+        res = jam.filter(t, pose, 0.0, 0.0, 0.0, 1.0)
+        assert res.changed
+        assert jam.check(pose, res.v_mps, res.omega_radps).unknown == 0
