@@ -505,7 +505,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       ``arm_release`` (a jammed arm freed by backing the body, :meth:`Stack._release_arm`;
       dog-leg 29–35/40 against 28/40 by version, room 30–33/40 against 36/40: off),
       ``jam_blind`` (while the jam watch finds the arm caught, the body guard lets the body
-      sweep no unconfirmed cell: :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`).
+      sweep no unconfirmed cell: :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`;
+      dog-leg 22/40 alone, 26/40 with ``arm_release``, against 26/40, but no body
+      collision against 5: off).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
