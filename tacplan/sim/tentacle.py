@@ -322,8 +322,7 @@ class Tentacle:
             ty = my + dist * math.sin(theta_c)
             if abs(phi_c) > lim:  # 6.: held at the stop, the arm bent past it
                 stop = math.copysign(lim, phi_c)
-                bend = min(max(bend + 2.0 * (phi_c - stop), -self.p.bend_max_rad),
-                           self.p.bend_max_rad)
+                bend = self._bent_on(bend, phi_c, stop)
                 return ArmReading(stop, bend, force, "mid", tx, ty, psi)
             return ArmReading(phi_c, bend, force, "mid", tx, ty, psi)
         force = k * overtravel
@@ -343,12 +342,18 @@ class Tentacle:
         stop = math.copysign(lim, joint if abs(joint) > lim else phi_c)
         solved = self._slide(mx, my, yaw_rad + stop, side, side * (stop - phi_c), kind, index)
         if solved is None:
-            bend = min(max(2.0 * (phi_c - stop), -self.p.bend_max_rad), self.p.bend_max_rad)
+            bend = self._bent_on(0.0, phi_c, stop)
             tx = mx + self.length_m * math.cos(theta_c)
             ty = my + self.length_m * math.sin(theta_c)
             return ArmReading(stop, bend, force, "tip", tx, ty, psi)
         bend, tx, ty = solved
         return ArmReading(stop, bend, force, "tip", tx, ty, psi)
+
+    def _bent_on(self, bend: float, phi_c: float, stop: float) -> float:
+        """6.'s fallback bend: ``bend`` plus ``2(φ_c − stop)`` (the arc's chord along the
+        straight arm at φ_c), within ``±bend_max_rad``."""
+        b = self.p.bend_max_rad
+        return min(max(bend + 2.0 * (phi_c - stop), -b), b)
 
     # --- tip sliding ------------------------------------------------------------------
     def _slide(self, mx: float, my: float, th: float, side: float, eta: float,
