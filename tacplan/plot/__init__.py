@@ -163,8 +163,8 @@ def draw_trial(result, path: str | Path) -> None:
     b.set_xlim(x0 - 0.3, x1 + 0.3)
     b.set_ylim(y0 - 0.3, y1 + 0.3)
     c = cmap.counts()
-    b.set_title(f"learned map: {c['free']} free, {c['occupied']} occupied cells; "
-                f"{len(cmap.contacts)} contacts", fontsize=9)
+    b.set_title(f"learned map: {c['free']} free, {c['occupied']} occupied cells\n"
+                f"{len(cmap.contacts)} contact samples", fontsize=9)
     save_figure(fig, path)
 
 
