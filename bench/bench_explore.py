@@ -11,7 +11,7 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
 [--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--ahead DEG|off]
-[--[no-]arm-release] [--[no-]jam-blind]
+[--[no-]arm-release] [--[no-]jam-blind] [--release-unknown M]
 [--config FILE]
 [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
@@ -102,6 +102,7 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("ahead_deg", args.ahead),
                               ("arm_release", args.arm_release),
                               ("jam_blind", args.jam_blind),
+                              ("release_unknown_m", args.release_unknown),
                               ("inflation_m", args.inflation),
                               ("path_clearance_m", args.path_clearance),
                               ("path_clearance_cost", args.path_clearance_cost),
@@ -204,6 +205,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.ahead_deg (near frontiers ahead, pushed out)")
     ap.add_argument("--arm-release", action=on_off, default=None,
                     help="ExploreSpecIn.arm_release (a jammed arm freed by a body shift)")
+    ap.add_argument("--release-unknown", type=float, default=None, metavar="M",
+                    help="ExploreSpecIn.release_unknown_m (arm release when nothing known "
+                         "holds the arm)")
     ap.add_argument("--jam-blind", action=on_off, default=None,
                     help="ExploreSpecIn.jam_blind (a jammed arm confirms nothing)")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")

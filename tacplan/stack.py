@@ -431,7 +431,8 @@ class Stack:
                  recovery_guarded: bool = False,
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
-                 arm_release: bool = False, jam_blind: bool = False) -> None:
+                 arm_release: bool = False, jam_blind: bool = False,
+                 release_unknown_m: float | None = None) -> None:
         self.config = config
         # an arm caught behind an obstacle (its joint not following the sweep): always
         # watched and timed (``jammed_s``); with ``arm_release`` freed by backing the body
@@ -441,6 +442,7 @@ class Stack:
         # watch finds it caught, the body moves over confirmed ground only
         # (:attr:`BodyGuard.arm_jammed`)
         self.jam_blind = jam_blind
+        self.release_unknown_m = release_unknown_m  # :meth:`_release_distance`
         self.jam_watch = JamWatch()
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
@@ -963,8 +965,10 @@ class Stack:
         joint's creep past it, so what holds the arm lies a little further out) to the
         sweep's centre are what holds it; the least multiple of ``RELEASE_STEP_M`` up to
         ``RELEASE_MAX_M`` that takes every one of their centres beyond the arm's length
-        of the backed mount. None when no touched cell is there (nothing known holds the
-        arm) or none of those distances will do (a face the arm rests on)."""
+        of the backed mount. None when none of those distances will do (a face the arm
+        rests on), and when no touched cell is there (nothing known holds the arm) —
+        ``release_unknown_m`` then, when set (the wall or post the caught arm cannot
+        touch with its tip is often not on the map yet)."""
         g = self.world.geometry
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         mx, my = self._kin.mount_world(pose)
@@ -983,7 +987,7 @@ class Stack:
         lo, hi = sorted((phi_rad + out * self.RELEASE_PAD_RAD, centre_rad))
         hold = (np.hypot(dx, dy) <= reach) & (b >= lo) & (b <= hi)
         if not hold.any():
-            return None
+            return self.release_unknown_m
         ax, ay = dx[hold], dy[hold]  # from the mount, world frame
         n = math.floor(self.RELEASE_MAX_M / self.RELEASE_STEP_M + 1e-9)
         for k in range(1, n + 1):

@@ -322,6 +322,7 @@ class ExploreSpecIn:
     ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
     arm_release: bool = False  # a jammed arm (joint not following the sweep) is freed
     jam_blind: bool = False  # while the arm is jammed the body guard allows no unknown cell
+    release_unknown_m: float | None = None  # arm_release: backing when no touched cell holds it
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -351,6 +352,9 @@ class ExploreSpecIn:
         if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
                                                  self.inflation_m >= 0):
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
+        u = self.release_unknown_m
+        if u is not None and not (math.isfinite(u) and 0 < u <= Stack.RELEASE_MAX_M):
+            raise InputError(f"release_unknown_m {u}: must be in (0, {Stack.RELEASE_MAX_M}]")
         for name in ("path_clearance_m", "path_clearance_cost", "ban_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -590,7 +594,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  if spec.maneuver else None, turn_room=spec.turn_room,
                  pivot_strict=spec.pivot_strict,
                  mid_arm_triangulate=spec.mid_arm_triangulate,
-                 arm_release=spec.arm_release, jam_blind=spec.jam_blind), goals
+                 arm_release=spec.arm_release, jam_blind=spec.jam_blind,
+                 release_unknown_m=spec.release_unknown_m), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

@@ -315,3 +315,33 @@ def test_a_release_backs_as_far_as_the_map_says_then_waits(monkeypatch, bearing_
             nxt = k * DT
             break
     assert nxt is not None and nxt - k0 * DT >= Stack.RELEASE_GAP_S - DT
+
+
+@pytest.mark.parametrize("held_m,backs", [(None, True), (0.15, False)])
+def test_with_release_unknown_an_arm_held_by_nothing_known_backs_that_far(monkeypatch,
+                                                                          held_m, backs):
+    """``release_unknown_m``: a jam ahead of the lateral line with no touched cell holding
+    the arm (a wall its tip cannot reach) backs the body that far, by odometry; a face the
+    longest backing leaves in reach is still left alone."""
+    from tacplan.stack import Stack
+    stack = _release_stack(monkeypatch)
+    stack.release_unknown_m = 0.1
+    pose = Pose2(1.0, 1.0, 0.3)
+    if held_m is not None:
+        _touch_from_mount(stack, pose, -60.0, held_m)
+    assert (stack._release_distance(pose, math.radians(-85.0), 0.0) == 0.1) is backs
+    j = math.radians(-85.0)
+    x, started, first = pose.x_m, None, None
+    for k in range(int(3.0 / DT)):
+        p = Pose2(x, pose.y_m + (x - pose.x_m) * math.tan(0.3), 0.3)
+        res = stack.tick(RobotState(k * DT, p, 0.0, 0.0, j), [])
+        if res.limit.source == "release":
+            assert res.command.v_mps == pytest.approx(-Stack.RELEASE_V_MPS)
+            started = k * DT if started is None else started
+            x += res.command.v_mps * DT * math.cos(0.3)  # backs along its axis
+        elif started is not None and first is None:
+            first = (pose.x_m - x) / math.cos(0.3)  # the first release is over
+    assert (stack.releases["started"] >= 1) is backs
+    if backs:
+        assert started == pytest.approx(JamParams().window_s, abs=3 * DT)
+        assert 0.1 - 0.005 <= first <= 0.1 + 0.001  # ends within 5 mm of its distance
