@@ -511,7 +511,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       ``jam_blind`` (while the jam watch finds the arm caught, the body guard lets the body
       sweep no unconfirmed cell: :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`;
       dog-leg 22/40 alone, 26/40 with ``arm_release``, against 26/40, but no body
-      collision against 5: off).
+      collision against 5: off), ``release_unknown_m`` (with ``arm_release``: a jam no
+      touched cell explains backs the body that far; 0.1 m: dog-leg 32/40 against 26/40
+      with no body collision, room 33/40 against 35/40, maze 18/20 against 20/20: off).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
