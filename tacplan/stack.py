@@ -464,7 +464,7 @@ class Stack:
         self.pivot_strict = pivot_strict
         self._shift: _Shift | None = None
         self._shift_after = -math.inf
-        self._jammed = 0.0  # this tick's turn rate the pivot guard found blocked both ways
+        self._turn_blocked_radps = 0.0  # the pivot guard found this turn rate blocked both ways
         self._refused_since: float | None = None
         self.shifts = {"started": 0, "done": 0, "cancelled": 0, "in_place": 0, "none": 0}
         self.recovery = recovery
@@ -621,7 +621,7 @@ class Stack:
                     command, shifting = self._turn_room(state, command, decision)
                     if shifting:
                         limit = SpeedLimit(abs(command.v_mps), "shift", "room to turn")
-            self._jammed = 0.0
+            self._turn_blocked_radps = 0.0
             sensing = self.guard is not None and self.guard_senses
             if self.sense_lean and not sensing:
                 command = Command(command.v_mps, command.omega_radps,
@@ -794,7 +794,7 @@ class Stack:
                 self._pivot_sign = sg
                 return Command(command.v_mps, sg * w, command.tentacle)
             self._pivot_blocked.add(sg)
-        self._jammed = w  # both ways blocked: Stack._turn_room may find room
+        self._turn_blocked_radps = w  # both ways blocked: Stack._turn_room may find room
         back = pivot.check(state.odom, -self.PIVOT_BACK_V_MPS, 0.0, state.v_mps,
                            state.omega_radps)
         self._pivot_blocked = set()
@@ -837,7 +837,7 @@ class Stack:
             return command, False
         refused = self._refused_since is not None and t - self._refused_since >= \
             self.SHIFT_REFUSED_S
-        w = self._jammed or (abs(command.omega_radps) if refused and
+        w = self._turn_blocked_radps or (abs(command.omega_radps) if refused and
                              self._turns_in_place(command) else 0.0)
         if not (w and t >= self._shift_after and math.isfinite(decision.rel_heading_rad)):
             return command, False

@@ -68,6 +68,10 @@ def test_spec_check():
         with pytest.raises(InputError, match="ban_s"):
             ExploreSpecIn(ban_s=bad).check()
     ExploreSpecIn(ban_s=0.0).check()
+    for bad in (0.0, -0.1, 0.5, math.inf, math.nan):  # backing farther than RELEASE_MAX_M
+        with pytest.raises(InputError, match="release_unknown_m"):
+            ExploreSpecIn(arm_release=True, release_unknown_m=bad).check()
+    ExploreSpecIn(arm_release=True, release_unknown_m=0.1).check()
     for bad in (0.0, -1.0, 181.0, math.nan):
         with pytest.raises(InputError, match="ahead_deg"):
             ExploreSpecIn(ahead_deg=bad).check()
