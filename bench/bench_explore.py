@@ -9,9 +9,10 @@ contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
 
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
-[--[no-]touch-guard] [--blind N] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
+[--[no-]touch-guard] [--blind N|off] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--ahead DEG|off]
-[--[no-]arm-release] [--[no-]jam-blind] [--release-unknown M]
+[--[no-]arm-release] [--[no-]jam-blind]
+[--release-unknown M|off] [--sense-amp DEG]
 [--config FILE]
 [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
@@ -103,6 +104,7 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("arm_release", args.arm_release),
                               ("jam_blind", args.jam_blind),
                               ("release_unknown_m", args.release_unknown),
+                              ("sense_amp_deg", args.sense_amp),
                               ("inflation_m", args.inflation),
                               ("path_clearance_m", args.path_clearance),
                               ("path_clearance_cost", args.path_clearance_cost),
@@ -187,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.lift_bans")
     ap.add_argument("--touch-guard", action=on_off, default=None,
                     help="ExploreSpecIn.touch_guard (with --no-guard)")
-    ap.add_argument("--blind", type=int, default=None,
+    ap.add_argument("--blind", type=_or_off(int), default=None, metavar="N|off",
                     help="body guard blind_cells (ExploreSpecIn.blind_cells)")
     ap.add_argument("--grow", type=float, default=None,
                     help="guards' grow_m (ExploreSpecIn.grow_m)")
@@ -205,9 +207,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.ahead_deg (near frontiers ahead, pushed out)")
     ap.add_argument("--arm-release", action=on_off, default=None,
                     help="ExploreSpecIn.arm_release (a jammed arm freed by a body shift)")
-    ap.add_argument("--release-unknown", type=float, default=None, metavar="M",
+    ap.add_argument("--release-unknown", type=_or_off(float), default=None, metavar="M|off",
                     help="ExploreSpecIn.release_unknown_m (arm release when nothing known "
                          "holds the arm)")
+    ap.add_argument("--sense-amp", type=float, default=None, metavar="DEG",
+                    help="ExploreSpecIn.sense_amp_deg (the sensing sweep's reach to each side)")
     ap.add_argument("--jam-blind", action=on_off, default=None,
                     help="ExploreSpecIn.jam_blind (a jammed arm confirms nothing)")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")

@@ -432,7 +432,8 @@ class Stack:
                  maneuver: ManeuverPlanner | None = None, turn_room: bool = False,
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
                  arm_release: bool = False, jam_blind: bool = False,
-                 release_unknown_m: float | None = None) -> None:
+                 release_unknown_m: float | None = None,
+                 sense_amp_rad: float | None = None) -> None:
         self.config = config
         # an arm caught behind an obstacle (its joint not following the sweep): always
         # watched and timed (``jammed_s``); with ``arm_release`` freed by backing the body
@@ -479,6 +480,9 @@ class Stack:
         # the recovery's command goes through the pivot and body guards (else it overrides)
         self.recovery_guarded = recovery_guarded
         self.guard_senses = guard_senses  # the guard aims the tentacle (Stack._sense)
+        # the sensing sweep's reach to each side when nothing unconfirmed is in the way
+        # (None: the joint's ±100°)
+        self.sense_amp_rad = sense_amp_rad
         self.mid_arm = mid_arm
         self._kin = TentacleKinematics(config.tentacle)
         self._mid_locator = MidArmLocator(self._kin, MidArmParams(fallback_frac=mid_arm[1])) \
@@ -1077,8 +1081,9 @@ class Stack:
         """Active sensing with the body guard on: the tentacle's sweep aimed where the body
         is about to go. When unconfirmed cells the arm can reach (within its length of the
         mount, ±100° of the body axis) block the wanted motion, the sweep spans their
-        bearings from the mount (plus 15° each side); otherwise it leans half-way to the
-        chosen heading (±35°) and widens from 60° by half the heading change (to 90°).
+        bearings from the mount (plus 15° each side); otherwise it leans a quarter of the
+        way to the chosen heading (at most ±10°) and reaches the joint's ±100° to each side
+        (``sense_amp_rad`` when set).
         Wide sweeps slow to 0.7 Hz (the joint's rate limit)."""
         lim = math.radians(100.0)
         w = guard.sensed
@@ -1099,7 +1104,8 @@ class Stack:
         else:
             rel = decision.rel_heading_rad
             centre = min(max(0.25 * rel, -math.radians(10.0)), math.radians(10.0))
-            amp = lim - abs(centre)
+            amp = lim - abs(centre) if self.sense_amp_rad is None else \
+                min(self.sense_amp_rad, lim) - abs(centre)
         rate = 1.0
         return TentacleCommand(SweepMode.SWEEP, amp, rate, centre)
 

@@ -323,6 +323,7 @@ class ExploreSpecIn:
     arm_release: bool = False  # a jammed arm (joint not following the sweep) is freed
     jam_blind: bool = False  # while the arm is jammed the body guard allows no unknown cell
     release_unknown_m: float | None = None  # arm_release: backing when no touched cell holds it
+    sense_amp_deg: float | None = None  # the sensing sweep's reach to each side (None: 100°)
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
     probe_wait: bool = True  # body guard: the way round is sensed and waited for
@@ -352,6 +353,9 @@ class ExploreSpecIn:
         if self.inflation_m is not None and not (math.isfinite(self.inflation_m) and
                                                  self.inflation_m >= 0):
             raise InputError(f"inflation_m {self.inflation_m}: must be >= 0")
+        a = self.sense_amp_deg
+        if a is not None and not (math.isfinite(a) and 20.0 <= a <= 100.0):
+            raise InputError(f"sense_amp_deg {a}: must be in [20, 100] (the joint's stop)")
         u = self.release_unknown_m
         if u is not None and not (math.isfinite(u) and 0 < u <= Stack.RELEASE_MAX_M):
             raise InputError(f"release_unknown_m {u}: must be in (0, {Stack.RELEASE_MAX_M}]")
@@ -497,23 +501,25 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       is out — after a stall beside a frontier it can come back before the robot has
       travelled to the far pockets and back;
     - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
+    - ``turn_room`` (on): a turn in place the guards keep refusing first shifts straight
+      to where it is clear (:meth:`Stack._turn_room`);
+    - off: ``arm_release`` (a jammed arm freed by backing the body,
+      :meth:`Stack._release_arm`; dog-leg 29–35/40 against 28/40 by version, room
+      30–33/40 against 36/40) and ``release_unknown_m`` (with ``arm_release``: a jam no
+      touched cell explains backs the body that far; 0.1 m: dog-leg 32/40 against 26/40
+      with no body collision, room 33/40 against 35/40, maze 18/20 against 20/20);
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
       only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain),
       ``path_clearance_m`` / ``path_clearance_cost`` (the cost field's clearance band),
       ``maneuver`` (a stall first plans a body maneuver to the path ahead,
-      :mod:`tacplan.local.maneuver`, before the trail recovery), ``turn_room`` (a turn
-      in place the guards keep refusing first shifts straight to where it is clear,
-      :meth:`Stack._turn_room`), ``pivot_strict`` (the pivot guard's turns also pass the
-      body guard's check), ``guard_turn_hold`` (the body guard's ``turn_hold_s``),
-      ``arm_release`` (a jammed arm freed by backing the body, :meth:`Stack._release_arm`;
-      dog-leg 29–35/40 against 28/40 by version, room 30–33/40 against 36/40: off),
-      ``jam_blind`` (while the jam watch finds the arm caught, the body guard lets the body
-      sweep no unconfirmed cell: :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`;
-      dog-leg 22/40 alone, 26/40 with ``arm_release``, against 26/40, but no body
-      collision against 5: off), ``release_unknown_m`` (with ``arm_release``: a jam no
-      touched cell explains backs the body that far; 0.1 m: dog-leg 32/40 against 26/40
-      with no body collision, room 33/40 against 35/40, maze 18/20 against 20/20: off).
+      :mod:`tacplan.local.maneuver`, before the trail recovery), ``pivot_strict`` (the
+      pivot guard's turns also pass the body guard's check), ``guard_turn_hold`` (the body
+      guard's ``turn_hold_s``), ``sense_amp_deg`` (the sensing sweep's reach to each side
+      over confirmed ground, :meth:`Stack._sense`), ``jam_blind`` (while the jam watch
+      finds the arm caught, the body guard lets the body sweep no unconfirmed cell:
+      :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`; dog-leg 22/40 alone, 26/40
+      with ``arm_release``, against 26/40, but no body collision against 5: off).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
@@ -597,7 +603,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  pivot_strict=spec.pivot_strict,
                  mid_arm_triangulate=spec.mid_arm_triangulate,
                  arm_release=spec.arm_release, jam_blind=spec.jam_blind,
-                 release_unknown_m=spec.release_unknown_m), goals
+                 release_unknown_m=spec.release_unknown_m,
+                 sense_amp_rad=None if spec.sense_amp_deg is None else
+                 math.radians(spec.sense_amp_deg)), goals
 
 
 def run_explore(spec: ExploreSpecIn, config: Config,

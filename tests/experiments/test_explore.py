@@ -72,6 +72,10 @@ def test_spec_check():
         with pytest.raises(InputError, match="release_unknown_m"):
             ExploreSpecIn(arm_release=True, release_unknown_m=bad).check()
     ExploreSpecIn(arm_release=True, release_unknown_m=0.1).check()
+    for bad in (0.0, 19.0, 101.0, math.inf, math.nan):  # past the joint's stop, or too narrow
+        with pytest.raises(InputError, match="sense_amp_deg"):
+            ExploreSpecIn(sense_amp_deg=bad).check()
+    ExploreSpecIn(sense_amp_deg=75.0).check()
     for bad in (0.0, -1.0, 181.0, math.nan):
         with pytest.raises(InputError, match="ahead_deg"):
             ExploreSpecIn(ahead_deg=bad).check()
