@@ -311,7 +311,7 @@ class ExploreSpecIn:
     mid_arm_triangulate: bool = True  # mid-arm corners from intersected stall lines
     touch_guard: bool = False  # instead of body_guard: keep off touched cells, no sensing
     recovery: bool = True  # a stalled body goes back along its trail, the goal dropped
-    blind_cells: int | None = None  # body guard: swept unknown cells out of the arm's reach
+    blind_cells: int | None = 6  # body guard: swept unknown cells out of the arm's reach
     grow_m: float = 0.0  # body and pivot guards: unknown cells this near a contact block
     reverse_blind: int | None = 3  # guards: a reversing motion sweeps at most this many
     #                                unknown cells out of the arm's reach (None: any)
@@ -320,9 +320,9 @@ class ExploreSpecIn:
     recovery_stall_rad: float | None = None  # stall watch: a net turn this large is progress
     hold_near: bool = False  # FrontierGoals: a goal nearer than min_distance_m is kept
     ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
-    arm_release: bool = False  # a jammed arm (joint not following the sweep) is freed
+    arm_release: bool = True  # a jammed arm (joint not following the sweep) is freed
     jam_blind: bool = False  # while the arm is jammed the body guard allows no unknown cell
-    release_unknown_m: float | None = None  # arm_release: backing when no touched cell holds it
+    release_unknown_m: float | None = 0.1  # arm_release: backing when no touched cell holds it
     sense_amp_deg: float | None = None  # the sensing sweep's reach to each side (None: 100°)
     inflation_m: float | None = None  # None: [layered] inflation_m
     guard_turn: float | None = 0.6  # body guard turn_radps: turns offered when refused
@@ -476,7 +476,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     - ``body_guard`` (on): :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
       command whose swept footprint meets a touched cell or unconfirmed ground the arm can
       reach) and the stack's active sensing (the sweep aimed where the body goes, ±100°);
-      ``blind_cells`` (None) also bounds the unconfirmed swept cells out of the arm's reach;
+      ``blind_cells`` (6) also bounds the unconfirmed swept cells out of the arm's reach;
     - ``pivot_guard`` (on): :meth:`Stack._pivot_turn` (turns in place keep one direction and
       never swing the body into a touched cell);
     - ``mid_arm`` (``(0.15, 0.9)``): :meth:`Stack._mark_mid_arm` (corners met mid-arm become
@@ -503,11 +503,12 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
     - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
     - ``turn_room`` (on): a turn in place the guards keep refusing first shifts straight
       to where it is clear (:meth:`Stack._turn_room`);
-    - off: ``arm_release`` (a jammed arm freed by backing the body,
-      :meth:`Stack._release_arm`; dog-leg 29–35/40 against 28/40 by version, room
-      30–33/40 against 36/40) and ``release_unknown_m`` (with ``arm_release``: a jam no
-      touched cell explains backs the body that far; 0.1 m: dog-leg 32/40 against 26/40
-      with no body collision, room 33/40 against 35/40, maze 18/20 against 20/20);
+    - ``arm_release`` (on): a jammed arm freed by backing the body
+      (:meth:`Stack._release_arm`), as far as the map says frees it, or
+      ``release_unknown_m`` (0.1 m) when no touched cell explains the jam; with
+      ``blind_cells`` (the three since 2026-12-21): dog-leg 34/40 against 26/40, room
+      31/40 against 35/40, maze 18/20 against 20/20 (the per-course figures:
+      ``docs/explore.md``);
     - off: ``commit`` (keep a goal while frontier ground with gain lies within ``keep_m``),
       ``sense_lean`` (:meth:`Stack.lean_sweep`), ``touch_guard`` (a guard on touched cells
       only, no active sensing), ``frontiers.wall_close_m`` (the reachable gain),
