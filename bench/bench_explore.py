@@ -12,7 +12,7 @@ Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]touch-guard] [--blind N|off] [--grow M] [--reverse-blind N|off] [--[no-]guard-recovery]
 [--give-up S|off] [--stall-rad RAD|off] [--[no-]hold-near] [--ahead DEG|off]
 [--[no-]arm-release] [--[no-]jam-blind]
-[--release-unknown M|off] [--sense-amp DEG]
+[--release-unknown M|off] [--sense-amp DEG|off]
 [--config FILE]
 [--mid-arm BEND_RAD FRAC | --no-mid-arm]
 [--inflation M] [--turn M_PER_RAD] [--outward PER_M] [--clearance M] [--tight S]
@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--release-unknown", type=_or_off(float), default=None, metavar="M|off",
                     help="ExploreSpecIn.release_unknown_m (arm release when nothing known "
                          "holds the arm)")
-    ap.add_argument("--sense-amp", type=float, default=None, metavar="DEG",
+    ap.add_argument("--sense-amp", type=_or_off(float), default=None, metavar="DEG|off",
                     help="ExploreSpecIn.sense_amp_deg (the sensing sweep's reach to each side)")
     ap.add_argument("--jam-blind", action=on_off, default=None,
                     help="ExploreSpecIn.jam_blind (a jammed arm confirms nothing)")
