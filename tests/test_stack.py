@@ -738,17 +738,18 @@ def test_mid_arm_contacts_become_touched_cells():
     assert not occupied(0.6)  # not on the bent arc, which wraps past the corner
 
 
-@pytest.mark.parametrize("amp_deg", [None, 75.0, 40.0])
 def test_the_sensing_sweep_reaches_sense_amp_to_each_side_over_confirmed_ground(
-        monkeypatch, amp_deg):
+        monkeypatch):
     """With the body guard aiming the tentacle and nothing unconfirmed in the way (the
     ground around the body confirmed free), the sweep reaches the joint's ±100° to each
     side, or ``sense_amp_rad`` when set, about a centre within ±10° of the axis; with
-    unconfirmed ground ahead it spans that ground whatever ``sense_amp_rad`` says."""
+    unconfirmed ground ahead it is aimed at that ground, the same whatever
+    ``sense_amp_rad`` says."""
     from tacplan.local.body_guard import BodyGuard, GuardParams
     rc, tc = DEFAULT.robot, DEFAULT.tentacle
-    stacks = {}
-    for confirmed in (True, False):
+    pose = Pose2(1.0, 1.0, 0.3)
+
+    def sweep(amp_deg: float | None, confirmed: bool):
         stack = make_stack("layered-dstar")
         stack.gate = None
         stack.guard = BodyGuard(stack.world, rc.length_m, rc.width_m, rc.accel_max_mps2,
@@ -756,17 +757,19 @@ def test_the_sensing_sweep_reaches_sense_amp_to_each_side_over_confirmed_ground(
                                 math.radians(100), GuardParams())
         stack.sense_amp_rad = None if amp_deg is None else math.radians(amp_deg)
         monkeypatch.setattr(stack.policy, "decide", fixed_decision(stack, 0.2, 0.0))
-        pose = Pose2(1.0, 1.0, 0.3)
         if confirmed:
             g = stack.world.geometry
             xs, ys = np.meshgrid(np.linspace(0.0, 2.0, 321), np.linspace(0.0, 2.0, 321))
             ix, iy = g.world_to_cell(xs.ravel(), ys.ravel())
             stack.world.mark_free(np.unique(g.flat(ix, iy)), -3.0)
-        res = stack.tick(RobotState(0.0, pose, 0.0, 0.0, 0.0), [])
-        stacks[confirmed] = res.command.tentacle
-    free, ahead = stacks[True], stacks[False]
-    reach = 100.0 if amp_deg is None else amp_deg
-    assert abs(free.centre_rad) <= math.radians(10.0) + 1e-12
-    assert abs(free.centre_rad) + free.amplitude_rad == pytest.approx(math.radians(reach))
-    assert ahead.amplitude_rad >= math.radians(20.0)  # aimed at the unconfirmed ground
-    assert ahead.amplitude_rad != pytest.approx(free.amplitude_rad)
+        return stack.tick(RobotState(0.0, pose, 0.0, 0.0, 0.0), []).command.tentacle
+
+    ahead = [sweep(a, False) for a in (None, 75.0, 40.0)]
+    for amp_deg in (None, 75.0, 40.0):
+        free = sweep(amp_deg, True)
+        reach = 100.0 if amp_deg is None else amp_deg
+        assert abs(free.centre_rad) <= math.radians(10.0) + 1e-12
+        assert abs(free.centre_rad) + free.amplitude_rad == pytest.approx(math.radians(reach))
+    assert ahead[0] == ahead[1] == ahead[2]
+    assert ahead[0].amplitude_rad >= math.radians(20.0)
+    assert abs(ahead[0].centre_rad) + ahead[0].amplitude_rad < math.radians(99.0)
