@@ -1104,8 +1104,8 @@ class Stack:
         else:
             rel = decision.rel_heading_rad
             centre = min(max(0.25 * rel, -math.radians(10.0)), math.radians(10.0))
-            amp = lim - abs(centre) if self.sense_amp_rad is None else \
-                min(self.sense_amp_rad, lim) - abs(centre)
+            reach = lim if self.sense_amp_rad is None else min(self.sense_amp_rad, lim)
+            amp = reach - abs(centre)
         rate = 1.0
         return TentacleCommand(SweepMode.SWEEP, amp, rate, centre)
 
