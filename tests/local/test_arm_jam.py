@@ -58,22 +58,44 @@ def test_a_joint_held_on_one_side_is_jammed_after_a_window(amp, centre, off, sid
             assert w.joint_mean() == pytest.approx(held, abs=math.radians(2.0))
 
 
+def _held_side(j: float, cmd: TentacleCommand, p: JamParams) -> int:
+    """``outside_rad``'s verdict on one reading: the side of the command the joint is held
+    on (0: none)."""
+    if cmd.mode is SweepMode.STOW:
+        return 0
+    a = abs(cmd.amplitude_rad) if cmd.mode is SweepMode.SWEEP else 0.0
+    d = j - cmd.centre_rad
+    beyond = abs(d) > a + p.outside_rad
+    off = cmd.mode is SweepMode.SWEEP and a >= p.min_amplitude_rad and abs(d) > p.off_frac * a
+    return int(math.copysign(1, d)) if beyond or off else 0
+
+
 def _naive_jam(readings, p: JamParams) -> list[bool]:
     """The watch's rule recomputed from scratch at every reading (the oracle): the readings
-    since the last non-qualifying command, those within ``window_s`` of the newest."""
+    since the last non-qualifying command, those within ``window_s`` of the newest; with
+    ``outside_rad``, also the run of readings held on the newest one's side, back from
+    it."""
     out, since, kept = [], None, []
-    for t, j, cmd in readings:
+    for i, (t, j, cmd) in enumerate(readings):
+        outside = False
+        if p.outside_rad is not None:
+            side = _held_side(j, cmd, p)
+            k = i
+            while side and k > 0 and _held_side(readings[k - 1][1], readings[k - 1][2],
+                                                p) == side:
+                k -= 1
+            outside = bool(side) and t - readings[k][0] >= p.window_s
         amp = abs(cmd.amplitude_rad)
         if not (cmd.mode is SweepMode.SWEEP and amp >= p.min_amplitude_rad):
-            out.append(False)
+            out.append(outside)
             since, kept = None, []
             continue
         since = t if since is None else since
         kept = [(tk, jk) for tk, jk in [*kept, (t, j)] if t - tk <= p.window_s]
         js = [jk for _, jk in kept]
-        out.append(t - since >= p.window_s and
-                   max(js) - min(js) < p.span_frac * 2 * amp and
-                   abs(sum(js) / len(js) - cmd.centre_rad) > p.off_frac * amp)
+        out.append(outside or (t - since >= p.window_s and
+                               max(js) - min(js) < p.span_frac * 2 * amp and
+                               abs(sum(js) / len(js) - cmd.centre_rad) > p.off_frac * amp))
     return out
 
 
@@ -82,13 +104,15 @@ def _naive_jam(readings, p: JamParams) -> list[bool]:
                                    st.floats(0.1, 2.5), st.floats(-1.9, 1.9),
                                    st.floats(0.0, 0.6)),
                          min_size=1, max_size=6),
-       seed=st.integers(0, 2**31 - 1))
-@example(segments=[("wide", 1.5, -1.7, 0.0), ("wide", 2.0, -0.85, 0.0)], seed=0)  # old min
-@example(segments=[("wide", 1.5, 1.7, 0.0), ("wide", 2.0, 0.85, 0.0)], seed=0)  # old max
-def test_the_sliding_window_matches_a_recount(segments, seed):
+       seed=st.integers(0, 2**31 - 1), outside=st.sampled_from([None, 0.25]))
+@example(segments=[("wide", 1.5, -1.7, 0.0), ("wide", 2.0, -0.85, 0.0)], seed=0,
+         outside=None)  # old min
+@example(segments=[("wide", 1.5, 1.7, 0.0), ("wide", 2.0, 0.85, 0.0)], seed=0,
+         outside=None)  # old max
+def test_the_sliding_window_matches_a_recount(segments, seed, outside):
     """The watch's incremental span and mean give the verdicts of recounting the window at
     every reading: segments of one command each, the joint held near an angle with some
-    scatter, readings at jittered tick intervals."""
+    scatter, readings at jittered tick intervals; with and without ``outside_rad``."""
     rng = np.random.default_rng(seed)
     cmds = {"wide": SWEEP, "left": TentacleCommand(SweepMode.SWEEP, 0.8, 1.0, 0.5),
             "narrow": TentacleCommand(SweepMode.SWEEP, 0.2, 1.0, 0.0),
@@ -99,8 +123,42 @@ def test_the_sliding_window_matches_a_recount(segments, seed):
         while t < end:
             t += DT * rng.uniform(0.5, 1.5)
             readings.append((t, held + scatter * rng.standard_normal(), cmds[c]))
-    w = JamWatch()
-    assert [w.update(*r) for r in readings] == _naive_jam(readings, JamParams())
+    p = JamParams(outside_rad=outside)
+    w = JamWatch(p)
+    assert [w.update(*r) for r in readings] == _naive_jam(readings, p)
+
+
+def test_an_arm_held_beyond_every_sweep_is_jammed_with_outside_rad():
+    """The traced case (room-clutter seed 29): the joint at −100° (the stop) while the
+    active sensing's commands change every 0.1–0.3 s among −64° ± 26° (narrow: it restarts
+    the window), 0° ± 100° and 10° ± 90°. Without ``outside_rad`` the watch's verdict comes
+    and goes; with 8° it holds from ``window_s`` on. A joint that follows the same
+    commands (at their centres, or at the narrow sweep's end) is never jammed."""
+    rng = np.random.default_rng(3)
+    deg = math.radians
+    cmds = [TentacleCommand(SweepMode.SWEEP, deg(26.0), 1.0, deg(-64.0)),
+            TentacleCommand(SweepMode.SWEEP, deg(100.0), 1.0, 0.0),
+            TentacleCommand(SweepMode.SWEEP, deg(90.0), 1.0, deg(10.0))]
+    seq, t = [], 0.0
+    while t < 4.0:
+        cmd = cmds[int(rng.integers(3))]
+        end = t + rng.uniform(0.1, 0.3)
+        while t < end:
+            seq.append((t, cmd))
+            t += DT
+    plain, out = JamWatch(), JamWatch(JamParams(outside_rad=deg(8.0)))
+    got_plain = [plain.update(tk, deg(-100.0), c) for tk, c in seq]
+    got_out = [out.update(tk, deg(-100.0), c) for tk, c in seq]
+    first = next(i for i, (tk, _) in enumerate(seq) if tk >= JamParams().window_s)
+    assert not any(got_out[:first - 1]) and all(got_out[first + 1:])
+    assert not all(got_plain[first + 1:])
+    assert out.joint_mean() == pytest.approx(deg(-100.0))
+    follow = JamWatch(JamParams(outside_rad=deg(8.0)))
+    for tk, c in seq:
+        a = abs(c.amplitude_rad)
+        j = c.centre_rad - a if a < JamParams().min_amplitude_rad else \
+            c.centre_rad + a * math.sin(2 * math.pi * tk)
+        assert not follow.update(tk, j, c)
 
 
 def test_a_hold_or_a_narrow_sweep_resets_the_window():
@@ -115,7 +173,8 @@ def test_a_hold_or_a_narrow_sweep_resets_the_window():
 
 
 @pytest.mark.parametrize("field,value", [("window_s", 0.0), ("min_amplitude_rad", -1.0),
-                                         ("span_frac", 1.0), ("off_frac", math.nan)])
+                                         ("span_frac", 1.0), ("off_frac", math.nan),
+                                         ("outside_rad", 0.0), ("outside_rad", math.inf)])
 def test_bad_parameters_are_named(field, value):
     with pytest.raises(InputError, match=field):
         JamParams(**{field: value})
@@ -345,3 +404,36 @@ def test_with_release_unknown_an_arm_held_by_nothing_known_backs_that_far(monkey
     if backs:
         assert started == pytest.approx(JamParams().window_s, abs=3 * DT)
         assert 0.1 - 0.005 <= first <= 0.1 + 0.001  # ends within 5 mm of its distance
+
+
+def test_a_jam_holds_the_guards_sensing_wait_until_it_ends(monkeypatch):
+    """``held_wait``: not held while the joint follows the sweep; held at 100° for the
+    watch's window, the body guard's ``arm_held`` is set; once the joint follows again it
+    stays for ``JAM_END_S`` (the jam's end) and is then cleared. Without ``held_wait``
+    never."""
+    from tacplan.stack import Stack
+    for on in (True, False):
+        stack = _release_stack(monkeypatch)
+        stack.arm_release = False
+        stack.held_wait = on
+        pose = Pose2(1.0, 1.0, 0.3)
+        j = math.radians(100.0)
+        held = []
+        for k in range(int(2.0 / DT)):
+            stack.tick(RobotState(k * DT, pose, 0.0, 0.0, j), [])
+            held.append(stack.guard.arm_held)
+        if not on:
+            assert not any(held)
+            continue
+        assert not held[0] and held[-1]
+        first = held.index(True)
+        assert first * DT == pytest.approx(JamParams().window_s, abs=3 * DT)
+        k0 = int(2.0 / DT)
+        after = []
+        for k in range(k0, k0 + int((Stack.JAM_END_S + 1.0) / DT)):  # following again
+            a = math.sin(2 * math.pi * k * DT) * math.radians(90.0)
+            stack.tick(RobotState(k * DT, pose, 0.0, 0.0, a), [])
+            after.append(stack.guard.arm_held)
+        assert after[0] and not after[-1]
+        cleared = after.index(False)
+        assert Stack.JAM_END_S - 0.2 <= cleared * DT <= Stack.JAM_END_S + 1.0
