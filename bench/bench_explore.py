@@ -103,6 +103,8 @@ def _spec(args: argparse.Namespace, course: str, seed: int) -> ExploreSpecIn:
                               ("ahead_deg", args.ahead),
                               ("arm_release", args.arm_release),
                               ("jam_blind", args.jam_blind),
+                              ("held_wait", args.held_wait),
+                              ("jam_outside_deg", args.jam_outside),
                               ("release_unknown_m", args.release_unknown),
                               ("sense_amp_deg", args.sense_amp),
                               ("inflation_m", args.inflation),
@@ -214,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="ExploreSpecIn.sense_amp_deg (the sensing sweep's reach to each side)")
     ap.add_argument("--jam-blind", action=on_off, default=None,
                     help="ExploreSpecIn.jam_blind (a jammed arm confirms nothing)")
+    ap.add_argument("--held-wait", action=on_off, default=None,
+                    help="ExploreSpecIn.held_wait (no sensing wait while the arm is held)")
+    ap.add_argument("--jam-outside", type=_or_off(float), default=None, metavar="DEG|off",
+                    help="ExploreSpecIn.jam_outside_deg (jammed: held beyond the sweep)")
     ap.add_argument("--recovery", action=on_off, default=None, help="ExploreSpecIn.recovery")
     ap.add_argument("--lean", action=on_off, default=None, help="ExploreSpecIn.sense_lean")
     ap.add_argument("--mid-arm", type=float, nargs=2, default=None,

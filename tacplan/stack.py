@@ -32,7 +32,7 @@ import numpy as np
 
 from tacplan.config import Config
 from tacplan.errors import InputError
-from tacplan.local.arm_jam import JamWatch
+from tacplan.local.arm_jam import JamParams, JamWatch
 from tacplan.local.body_guard import BodyGuard, GuardResult
 from tacplan.local.guidance import Guidance, PathGuide
 from tacplan.local.maneuver import ManeuverPlanner, ManeuverRun, Primitive
@@ -433,7 +433,8 @@ class Stack:
                  pivot_strict: bool = False, mid_arm_triangulate: bool = False,
                  arm_release: bool = False, jam_blind: bool = False,
                  release_unknown_m: float | None = None,
-                 sense_amp_rad: float | None = None) -> None:
+                 sense_amp_rad: float | None = None, held_wait: bool = False,
+                 jam_outside_rad: float | None = None) -> None:
         self.config = config
         # an arm caught behind an obstacle (its joint not following the sweep): always
         # watched and timed (``jammed_s``); with ``arm_release`` freed by backing the body
@@ -443,8 +444,11 @@ class Stack:
         # watch finds it caught, the body moves over confirmed ground only
         # (:attr:`BodyGuard.arm_jammed`)
         self.jam_blind = jam_blind
+        # with ``held_wait`` the body guard's wait for unconfirmed ground restarts while a
+        # jam lasts (:attr:`BodyGuard.arm_held`)
+        self.held_wait = held_wait
         self.release_unknown_m = release_unknown_m  # :meth:`_release_distance`
-        self.jam_watch = JamWatch()
+        self.jam_watch = JamWatch(JamParams(outside_rad=jam_outside_rad))
         self.jammed_s = 0.0  # time the watch found the arm jammed (s)
         self._jam_t: float | None = None  # the last tick's time
         self._jam_since: float | None = None  # when the current jam was found
@@ -632,6 +636,7 @@ class Stack:
                                   self.lean_sweep(decision.rel_heading_rad))
             if self.guard is not None:
                 self.guard.arm_jammed = self.jam_blind and jammed
+                self.guard.arm_held = self.held_wait and self._jam_since is not None
                 guard_res = self.guard.filter(state.t_s, pose, state.v_mps, state.omega_radps,
                                               command.v_mps, command.omega_radps,
                                               substitute=self._maneuver_run is None and

@@ -322,6 +322,8 @@ class ExploreSpecIn:
     ahead_deg: float | None = None  # FrontierGoals.ahead_rad: near frontiers ahead, pushed out
     arm_release: bool = True  # a jammed arm (joint not following the sweep) is freed
     jam_blind: bool = False  # while the arm is jammed the body guard allows no unknown cell
+    held_wait: bool = False  # the guard's sensing wait restarts while the arm is jammed
+    jam_outside_deg: float | None = None  # jam watch: held beyond the sweep's range (JamParams)
     release_unknown_m: float | None = 0.1  # arm_release: backing when no touched cell holds it
     sense_amp_deg: float | None = None  # the sensing sweep's reach to each side (None: 100°)
     inflation_m: float | None = None  # None: [layered] inflation_m
@@ -356,6 +358,9 @@ class ExploreSpecIn:
         a = self.sense_amp_deg
         if a is not None and not (math.isfinite(a) and 20.0 <= a <= 100.0):
             raise InputError(f"sense_amp_deg {a}: must be in [20, 100] (the joint's stop)")
+        o = self.jam_outside_deg
+        if o is not None and not (math.isfinite(o) and 0.0 < o <= 90.0):
+            raise InputError(f"jam_outside_deg {o}: must be in (0, 90]")
         u = self.release_unknown_m
         if u is not None and not (math.isfinite(u) and 0 < u <= Stack.RELEASE_MAX_M):
             raise InputError(f"release_unknown_m {u}: must be in (0, {Stack.RELEASE_MAX_M}]")
@@ -520,7 +525,12 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
       over confirmed ground, :meth:`Stack._sense`), ``jam_blind`` (while the jam watch
       finds the arm caught, the body guard lets the body sweep no unconfirmed cell:
       :attr:`~tacplan.local.body_guard.BodyGuard.arm_jammed`; dog-leg 22/40 alone, 26/40
-      with ``arm_release``, against 26/40, but no body collision against 5: off).
+      with ``arm_release``, against 26/40, but no body collision against 5: off),
+      ``held_wait`` with ``jam_outside_deg`` (the guard's wait for unconfirmed ground
+      starts again while the arm is held, and the watch finds an arm held beyond every
+      command: :attr:`~tacplan.local.body_guard.BodyGuard.arm_held`,
+      :class:`~tacplan.local.arm_jam.JamParams`; both at 8°: room 33/40 against 31/40,
+      dog-leg 32/40 against 34/40, no fewer body collisions: off).
 
     Measured (``bench/bench_explore.py``, successes room-clutter / maze-deadend /
     dogleg-rubble): before the trail recovery, and while ``stuck`` still compared the end
@@ -604,6 +614,9 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                  pivot_strict=spec.pivot_strict,
                  mid_arm_triangulate=spec.mid_arm_triangulate,
                  arm_release=spec.arm_release, jam_blind=spec.jam_blind,
+                 held_wait=spec.held_wait,
+                 jam_outside_rad=None if spec.jam_outside_deg is None else
+                 math.radians(spec.jam_outside_deg),
                  release_unknown_m=spec.release_unknown_m,
                  sense_amp_rad=None if spec.sense_amp_deg is None else
                  math.radians(spec.sense_amp_deg)), goals

@@ -196,6 +196,10 @@ class BodyGuard:
         #: set by the stack while its jam watch finds the arm caught (``jam_blind``): the
         #: arm confirms nothing then, so a motion may sweep no UNKNOWN cell at all
         self.arm_jammed = False
+        #: set by the stack while its jam watch finds the arm caught (``held_wait``): the
+        #: wait for unconfirmed ground (``sense_wait_s``) then starts again — a held arm
+        #: is not sensing what it is aimed at
+        self.arm_held = False
 
     def check(self, pose: Pose2, v_mps: float, omega_radps: float, v0_mps: float = 0.0,
               w0_radps: float = 0.0) -> SweptCheck:
@@ -379,7 +383,7 @@ class BodyGuard:
         self._tolerate_unknown = False
         wanted = self.check(pose, v_mps, omega_radps, *cur)
         if wanted.occupied == 0 and wanted.unknown > p.unknown_cells:
-            if self._unknown_since is None:
+            if self._unknown_since is None or self.arm_held:
                 self._unknown_since = t_s
             # sensed for long enough: what is still unknown the arm cannot confirm
             self._tolerate_unknown = t_s - self._unknown_since >= p.sense_wait_s

@@ -76,6 +76,10 @@ def test_spec_check():
         with pytest.raises(InputError, match="sense_amp_deg"):
             ExploreSpecIn(sense_amp_deg=bad).check()
     ExploreSpecIn(sense_amp_deg=75.0).check()
+    for bad in (0.0, -8.0, 91.0, math.inf, math.nan):
+        with pytest.raises(InputError, match="jam_outside_deg"):
+            ExploreSpecIn(jam_outside_deg=bad).check()
+    ExploreSpecIn(jam_outside_deg=8.0, held_wait=True).check()
     for bad in (0.0, -1.0, 181.0, math.nan):
         with pytest.raises(InputError, match="ahead_deg"):
             ExploreSpecIn(ahead_deg=bad).check()

@@ -472,3 +472,23 @@ def test_a_jammed_arm_confirms_nothing_so_the_body_keeps_to_known_ground():
         res = jam.filter(t, pose, 0.0, 0.0, 0.0, 1.0)
         assert res.changed
         assert jam.check(pose, res.v_mps, res.omega_radps).unknown == 0
+
+
+def test_a_held_arm_restarts_the_wait_for_unconfirmed_ground():
+    """``arm_held`` (the stack's jam watch, ``held_wait``): a turn in place over more
+    unconfirmed cells than ``unknown_cells`` goes out once it has been wanted for
+    ``sense_wait_s`` with a free arm; while the arm is held it never does, and once freed
+    the wait starts again from the last tick it was held."""
+    gd = _guard(GuardParams(sense_wait_s=1.0))
+    pose = _trail(gd, 0.0, 0.6)
+    turn = gd.check(pose, 0.0, 1.0)
+    assert turn.occupied == 0 and turn.unknown > gd.params.unknown_cells
+    free = [gd.filter(t, pose, 0.0, 0.0, 0.0, 1.0).changed for t in (0.0, 0.5, 1.0)]
+    assert free == [True, True, False]
+    gd = _guard(GuardParams(sense_wait_s=1.0))
+    _trail(gd, 0.0, 0.6)
+    gd.arm_held = True
+    assert all(gd.filter(t, pose, 0.0, 0.0, 0.0, 1.0).changed for t in (0.0, 0.5, 1.0, 3.0))
+    gd.arm_held = False
+    got = [gd.filter(t, pose, 0.0, 0.0, 0.0, 1.0).changed for t in (3.1, 3.6, 3.9, 4.1)]
+    assert got == [True, True, True, False]
