@@ -84,8 +84,7 @@ def _describe(args: argparse.Namespace) -> int:
     rows = [("source", desc.source),
             ("explored", f"{desc.known_area_m2:.2f} m² known, {desc.swept_area_m2:.2f} m² "
                          f"swept; route {desc.route_length_m:.2f} m"),
-            ("found", f"{len(desc.obstacles)} obstacles, {len(desc.passages)} narrow "
-                      f"passages, {len(desc.frontiers)} frontiers"),
+            ("found", desc.found()),
             ("shortest path", "none" if sp.length_m is None else
              f"{sp.length_m:.2f} m to the {sp.target} (unknown {sp.unknown})")]
     if c is not None:

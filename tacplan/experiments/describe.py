@@ -277,6 +277,14 @@ class Description:
     #: The true occupancy at the map's cells (simulation; figures only), else None.
     truth: np.ndarray | None = None
 
+    def found(self) -> str:
+        """What was found, counted: "3 obstacles, 1 narrow passage, 19 frontiers"."""
+        def n(k: int, one: str, many: str) -> str:
+            return f"{k} {one if k == 1 else many}"
+        return (f"{n(len(self.obstacles), 'obstacle', 'obstacles')}, "
+                f"{n(len(self.passages), 'narrow passage', 'narrow passages')}, "
+                f"{n(len(self.frontiers), 'frontier', 'frontiers')}")
+
     def to_json_dict(self) -> dict[str, Any]:
         """Every number, JSON-ready (inf/NaN become None; the route as its endpoints and
         length, the full route stays in the figures)."""

@@ -149,8 +149,7 @@ def draw_overview(cmap: ContactMap, desc: Description, path: str | Path,
     ax.plot([], [], "D", color="#ff7f0e", label="narrow passage (narrowest point)")
     ax.plot([], [], "s", mfc="none", color="#9467bd", label="obstacle extent")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
-    ax.set_title(f"{len(desc.obstacles)} obstacles, {len(desc.passages)} narrow passages, "
-                 f"{len(desc.frontiers)} frontiers", fontsize=9)
+    ax.set_title(desc.found(), fontsize=9)
     _crop(ax, cmap, desc, course)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m] (odom)")
