@@ -15,17 +15,19 @@ Eleven): jammed when, over the last ``window_s``, every command was a sweep of a
 ``min_amplitude_rad``, the encoder spanned less than ``span_frac`` of the commanded
 ``2·amplitude``, and its mean lay more than ``off_frac·amplitude`` off the sweep centre
 (stuck on one side — a sweep narrowed round an obstacle the arm rests on is not a jam).
+The stack's release (:meth:`tacplan.stack.Stack._release_arm`) then moves the body along
+its axis away from where the arm is caught.
+
 With ``outside_rad`` set (None by default) it is jammed, too, once the encoder has stayed
 on one side of every command for ``window_s``, whatever their amplitudes: more than
 ``outside_rad`` beyond that end of the commanded range (a sweep's ``centre ± amplitude``,
 a hold's angle), or off a wide sweep's centre as above. The active sensing aims narrow
 sweeps (under ``min_amplitude_rad``, which restart the window) every few ticks, and an arm
-held at its stop behind a wall then never builds a window.
-Traced on room-clutter seed 29 (explore defaults, 2026-12-21): the joint sat at −100° for
-3.5 s under sweeps of −64° ± 26° to 0° ± 100°, the watch's verdict came and went with
-them, and the body turned right in place toward the wall holding the arm with none.
-The stack's release (:meth:`tacplan.stack.Stack._release_arm`) then moves the body along
-its axis away from where the arm is caught.
+held at its stop behind a wall then never builds a window. Traced on room-clutter seed 29
+(explore defaults, 2026-12-21): the joint sat at −100° for 3.5 s under sweeps of −64° ±
+26° to 0° ± 100°, the watch's verdict came and went with them, and the body turned right
+in place toward the wall holding the arm while none was found (``held_wait`` uses it;
+measured no better, off: ``docs/explore.md``).
 
 Frames: joint angles relative to body forward (CCW positive), radians; seconds.
 """

@@ -332,9 +332,7 @@ def test_a_map_alone_has_no_route_and_says_so():
     assert any("no route" in n for n in d.notes)
     assert d.known_area_m2 == pytest.approx(np.count_nonzero(s != UNKNOWN) * R * R)
     assert d.to_json_dict()["passages"][0]["width_m"] == pytest.approx(7 * R)
-    assert len(d.passages) == 1 and d.found() == (
-        f"{len(d.obstacles)} obstacle{'' if len(d.obstacles) == 1 else 's'}, "
-        "1 narrow passage, 0 frontiers")
+    assert d.found() == "2 obstacles, 1 narrow passage, 0 frontiers"  # the two walls
 
 
 # ----------------------------------------------------------------------------- behaviour
