@@ -5,7 +5,9 @@ config), ``STEM.wiring.toml`` (a copy of the wiring file) and, with ``--png``, t
 
 ``--config`` is the wiring file here; the planner config comes from ``--stack-config FILE``
 (default: the built-in defaults). The robot must stand at the course's start pose: the
-odometry starts there, so the course frame is the odometry frame at start.
+odometry starts there, so the course frame is the odometry frame at start. ``--task
+explore`` needs a course with an ``egress`` region (in that frame); the run ends when the
+odometry pose enters it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from tacplan.atomic import write_text
 from tacplan.config import load_config
 from tacplan.errors import InputError
+from tacplan.experiments.explore import shortest_egress_m
 from tacplan.experiments.robot_run import RobotRunSpec, run_robot
 from tacplan.hardware.eleven import Eleven
 from tacplan.hardware.wiring import load_wiring
@@ -33,9 +36,6 @@ def run_on_robot(args: argparse.Namespace) -> int:
     """The ``tacplan run`` handler for ``--robot eleven``; 130 when interrupted, else 0."""
     from tacplan.cli.run_cmd import _fresh_outputs, _latency, _live, _progress_bar
 
-    if args.task != "route":
-        raise InputError(f"--task {args.task}: only the route task runs on --robot "
-                         f"{args.robot} so far")
     if args.config is None:
         raise InputError(f"--robot {args.robot}: --config WIRING.toml is required (the "
                          "wiring file; the planner config goes in --stack-config)")
@@ -45,11 +45,14 @@ def run_on_robot(args: argparse.Namespace) -> int:
     course = load_course(args.course)  # a bad course fails before any output is created
     out = Path(args.out)
     name = Path(args.course).stem if args.course.endswith(".toml") else args.course
-    stem = f"{name}-{policy}-{args.robot}"
-    spec = RobotRunSpec(course=args.course, policy=policy, gate=args.gate, laps=args.laps,
-                        time_limit_s=args.time_limit, log_path=out / f"{stem}.mcap",
-                        robot=args.robot, live=_live(args))
+    explore = args.task == "explore"
+    stem = f"{name}-{'explore-' if explore else ''}{policy}-{args.robot}"
+    spec = RobotRunSpec(course=args.course, task=args.task, policy=policy, gate=args.gate,
+                        laps=args.laps, time_limit_s=args.time_limit,
+                        log_path=out / f"{stem}.mcap", robot=args.robot, live=_live(args))
     spec.check()
+    if explore:
+        shortest_egress_m(course, cfg)  # no egress region: fail before any output
     _fresh_outputs(out, stem)
     bar = _progress_bar(not args.no_progress and sys.stderr.isatty())
     robot = Eleven(wiring, start=course.start)  # raises TransportError, leaving it stopped
@@ -65,7 +68,7 @@ def run_on_robot(args: argparse.Namespace) -> int:
         png = out / f"{stem}.png"
         draw_robot_run(res, png)
         summary["png"] = str(png)
-    meta = {"robot": args.robot, "course": res.course.name, "policy": policy,
+    meta = {"robot": args.robot, "task": args.task, "course": res.course.name, "policy": policy,
             "laps": args.laps, "time_limit_s": res.time_limit_s, "wiring": args.config,
             "config_digest": cfg.digest(), "wall_time_s": res.wall_time_s,
             "frame": "odometry = course frame at the start pose"}
@@ -79,14 +82,30 @@ def run_on_robot(args: argparse.Namespace) -> int:
     m, lk, lp = res.metrics, res.link, res.loop
     expected = lk.get("samples", 0) + lk.get("samples_lost", 0)
     loss = 100.0 * lk.get("samples_lost", 0) / expected if expected else math.nan
+    ex = res.explore
+    if ex is None:
+        task_rows = [
+            ("result", f"{'SUCCESS' if m.success else 'FAIL'} ({res.end}), "
+                       f"{m.repetitions} of {args.laps} repetitions"),
+            ("time / distance", f"{m.time_s:.1f} s, {m.distance_m:.2f} m travelled, "
+                                f"{m.progress_m:.2f} m of centre line (odometry)"),
+            ("rate of advance", f"{m.rate_of_advance_mps:.3f} m/s")]
+    else:
+        ratio = "n/a" if ex.path_ratio is None else f"{ex.path_ratio:.2f}"
+        task_rows = [
+            ("result", f"{'SUCCESS' if m.success else 'FAIL'} ({res.end}; the egress by "
+                       "odometry)"),
+            ("time to egress", "n/a" if ex.time_to_egress_s is None else
+             f"{ex.time_to_egress_s:.1f} s"),
+            ("path", f"{m.distance_m:.2f} m travelled (odometry), shortest egress path "
+                     f"{ex.shortest_egress_m:.2f} m on the course file, ratio {ratio}"),
+            ("explored area", f"{ex.explored_area_m2:.2f} m² touch-confirmed free, "
+                              f"{ex.goals_chosen} frontier goals"),
+            ("arm jammed", f"{ex.arm_jammed_s:.1f} s (joint not following its sweep)")]
     rows = [
-        ("robot / course / policy", f"{args.robot} ({args.config}) / {res.course.name} / "
-                                    f"{policy}"),
-        ("result", f"{'SUCCESS' if m.success else 'FAIL'} ({res.end}), "
-                   f"{m.repetitions} of {args.laps} repetitions"),
-        ("time / distance", f"{m.time_s:.1f} s, {m.distance_m:.2f} m travelled, "
-                            f"{m.progress_m:.2f} m of centre line (odometry)"),
-        ("rate of advance", f"{m.rate_of_advance_mps:.3f} m/s"),
+        ("robot / task / course / policy", f"{args.robot} ({args.config}) / {args.task} / "
+                                           f"{res.course.name} / {policy}"),
+        *task_rows,
         ("policy latency", _latency(m.latency)),
         ("loop latency", "n/a" if lp is None else
          f"p50 {lp.loop_p50_ms:.3f} ms, p99 {lp.loop_p99_ms:.3f} ms, max "

@@ -472,11 +472,13 @@ def shortest_egress_m(course: Course, config: Config) -> float:
 UNKNOWN_COST = 2.0
 
 
-def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
-                        ) -> tuple[Stack, FrontierGoals]:
+def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
+                        worker_mode: str = "deferred") -> tuple[Stack, FrontierGoals]:
     """The layered stack of ``spec.policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by
-    ``spec.inflation_m`` (None: ``[layered] inflation_m``); the options of ``spec``:
+    ``spec.inflation_m`` (None: ``[layered] inflation_m``); the planner ``worker_mode`` is
+    ``deferred`` in the simulator, ``thread`` on a robot (:class:`~tacplan.stack.PlanWorker`);
+    the options of ``spec``:
 
     - ``body_guard`` (on): :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
       command whose swept footprint meets a touched cell or unconfirmed ground the arm can
@@ -572,7 +574,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn
                           ahead_rad=None if spec.ahead_deg is None else
                           math.radians(spec.ahead_deg),
                           lift_bans=spec.lift_bans)
-    worker = PlanWorker("deferred", lc.expansions_per_tick)
+    worker = PlanWorker(worker_mode, lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if spec.inflation_m is None
                       else spec.inflation_m,

@@ -27,19 +27,30 @@ Driver events (``drain_events()``) go to ``/faults`` (kind = the driver's fault 
 ``tactile_dropout``, ``esp32_silent``, ``vesc_silent``, ``vesc_fault``, ``estop``,
 ``nonfinite_command``) and ``/events`` at the driver's time.
 
-**A run ends** at ``finish`` (the laps done), ``time_limit`` (``time_limit_s``, default
-``laps ×`` the course's), ``stuck`` (the odometry moved less than ``stuck_distance_m`` in
-``stuck_window_s``), a *latched driver fault* (the robot reports ``latched``: it is held
-stopped until someone resets it; ``end`` is the fault's name), ``transport_error`` (a link
-raised), or ``interrupted`` (SIGINT / SIGTERM while :func:`run_robot` runs in the main
-thread: the handler only asks the driver for an e-stop, the loop then records the fault,
-sends a stop — the driver's e-stop path: zero body command, ESTOP frame, MOTOR_ESTOP — and
-ends). With ``live`` the run is also served over the Foxglove WebSocket protocol
-(:mod:`tacplan.live`, the operator topics of ``docs/formats.md``), never paced: a robot runs
-in real time. On every exit, an exception included, a stop command is sent, the robot is closed
-(left stopped), the planner thread stopped and the log closed, so the MCAP file is finished
-and readable; a process killed outright leaves a file :func:`tacplan.logs.read_log` still
-reads up to its last chunk.
+**The explore task** (``RobotRunSpec.task = "explore"``) runs the simulator's explore stack
+(:func:`~tacplan.experiments.explore.build_explore_stack`, the same defaults) with its
+planner in the worker thread: no route, frontier goals of the tactile map, the frontiers
+and goals on the operator's view and ``/events`` as in the simulator. The course file gives
+the start pose and the ``egress`` region in the course frame (= odometry frame); its walls
+and obstacles are not told to the robot (the figure and ``shortest_egress_m`` use them). It
+ends at ``egress`` when the *odometry* pose enters the region (the ``finish`` event, scored a
+success), or as a route run does otherwise; the explore metrics (:class:`ExploreMetrics`:
+time to egress, path ratio on odometry distance, explored area, goals, arm jam time) come
+with the summary's ``explore`` key.
+
+**A run ends** at ``finish`` (the laps done), ``egress`` (explore), ``time_limit``
+(``time_limit_s``, default ``laps ×`` the course's), ``stuck`` (the odometry moved less than
+``stuck_distance_m`` in ``stuck_window_s``), a *latched driver fault* (the robot reports
+``latched``: it is held stopped until someone resets it; ``end`` is the fault's name),
+``transport_error`` (a link raised), or ``interrupted`` (SIGINT / SIGTERM while
+:func:`run_robot` runs in the main thread: the handler only asks the driver for an e-stop,
+the loop then records the fault, sends a stop — the driver's e-stop path: zero body command,
+ESTOP frame, MOTOR_ESTOP — and ends). With ``live`` the run is also served over the Foxglove
+WebSocket protocol (:mod:`tacplan.live`, the operator topics of ``docs/formats.md``), never
+paced: a robot runs in real time. On every exit, an exception included, a stop command is
+sent, the robot is closed (left stopped), the planner thread stopped and the log closed, so
+the MCAP file is finished and readable; a process killed outright leaves a file
+:func:`tacplan.logs.read_log` still reads up to its last chunk.
 
 **Metrics** are :func:`~tacplan.experiments.metrics.metrics_from_log` on the log, as for the
 simulator (distance from ``/odom``). Those that need truth are reported as None with a note
@@ -66,6 +77,13 @@ import numpy as np
 
 from tacplan.config import Config
 from tacplan.errors import InputError, TransportError
+from tacplan.experiments.explore import (
+    ExploreMetrics,
+    ExploreSpecIn,
+    FrontierGoals,
+    build_explore_stack,
+    shortest_egress_m,
+)
 from tacplan.experiments.metrics import FATAL_FAULTS, TrialMetrics, metrics_from_log
 from tacplan.experiments.trial import (
     StuckDetector,
@@ -78,10 +96,13 @@ from tacplan.live import LiveOptions
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
+from tacplan.maps.occupancy import FREE
+from tacplan.maps.world import WorldModel
 from tacplan.sim.course import Course, load_course
+from tacplan.sim.geometry import point_in_polygon
 from tacplan.sim.route import RouteTracker
 from tacplan.stack import TickResult, algorithm
-from tacplan.types import Command, Robot
+from tacplan.types import Command, Robot, RobotState
 
 log = logging.getLogger(__name__)
 
@@ -103,12 +124,16 @@ START_TOLERANCE_M = 0.05
 
 @dataclass(frozen=True, slots=True)
 class RobotRunSpec:
-    """What to run on the robot: course (shipped name or file; the robot stands at its
-    start pose), policy, gate, repetitions, time limit (s; None: ``laps ×`` the course's),
-    the stuck detector, the log file (None: in memory only) and the robot's name (for the
-    log's metadata)."""
+    """What to run on the robot: the task (``route``: the course's route, ``laps`` times;
+    ``explore``: no route, frontiers of the tactile map until the odometry pose enters the
+    course's egress — the stack of :func:`~tacplan.experiments.explore.build_explore_stack`
+    with the explore defaults), course (shipped name or file; the robot stands at its start
+    pose), policy, gate, repetitions, time limit (s; None: ``laps ×`` the course's), the
+    stuck detector, the log file (None: in memory only) and the robot's name (for the log's
+    metadata)."""
 
     course: str = "figure8"
+    task: str = "route"
     policy: str = "layered-dstar"
     gate: str | None = None
     laps: int = 1
@@ -125,6 +150,13 @@ class RobotRunSpec:
         algorithm(self.policy, self.gate)
         if self.live is not None:
             self.live.check()
+        if self.task not in ("route", "explore"):
+            raise InputError(f"--task {self.task!r}: must be route or explore")
+        if self.task == "explore":
+            self.explore_spec().check()
+            if self.laps != 1:
+                raise InputError(f"--laps {self.laps}: the explore task has no repetitions "
+                                 "(it ends at the egress)")
         if self.laps < 1:
             raise InputError(f"--laps {self.laps}: must be >= 1")
         if self.time_limit_s is not None and not (math.isfinite(self.time_limit_s)
@@ -134,6 +166,14 @@ class RobotRunSpec:
         if not (self.stuck_window_s > 0 and self.stuck_distance_m >= 0):
             raise InputError(f"stuck detector {self.stuck_window_s} s / "
                              f"{self.stuck_distance_m} m: window > 0, distance >= 0")
+
+    def explore_spec(self) -> ExploreSpecIn:
+        """The explore stack's spec for this run (the explore defaults but for the course,
+        policy, gate, stuck detector and time limit)."""
+        return ExploreSpecIn(course=self.course, policy=self.policy, gate=self.gate,
+                             stuck_window_s=self.stuck_window_s,
+                             stuck_distance_m=self.stuck_distance_m,
+                             time_limit_s=self.time_limit_s, record=self.record)
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,7 +196,8 @@ class RobotRunResult:
     """A finished robot run: metrics, how it ended, the course, the odometry trajectory
     ((T, 3) of t, x, y; odometry frame = course frame), the learned map, the log file, the
     time limit and wall time (s), the loop timing, the driver's last counters (empty when
-    the robot has none) and every driver fault (name, detail)."""
+    the robot has none), every driver fault (name, detail) and, for the explore task, its
+    metrics (on odometry: distance, the egress reached by the odometry pose)."""
 
     spec: RobotRunSpec
     metrics: TrialMetrics
@@ -170,11 +211,14 @@ class RobotRunResult:
     loop: LoopLatency | None
     link: dict[str, Any]
     driver_faults: tuple[tuple[str, str], ...]
+    explore: ExploreMetrics | None = None
 
     def summary(self) -> dict[str, Any]:
-        """The ``tacplan run --json`` keys (the simulator's), truth-needing metrics None
-        (why: ``notes``), plus ``robot``, ``loop_latency_ms`` and ``link``."""
-        s = self.metrics.to_json_dict()
+        """The ``tacplan run --json`` keys (the simulator's; with ``explore`` for the
+        explore task), truth-needing metrics None (why: ``notes``), plus ``robot``,
+        ``loop_latency_ms`` and ``link``."""
+        s = (self.metrics.to_json_dict() if self.explore is None
+             else self.explore.to_json_dict())
         for key in NEEDS_TRUTH:
             s[key] = None
         s["notes"] = dict(NEEDS_TRUTH)
@@ -233,6 +277,70 @@ def _loop_latency(loop_ms: list[float], age_ms: list[float], n_samples: list[int
                        float(np.mean(n_samples)), len(loop_ms))
 
 
+class _RouteTask:
+    """The route task's per-tick bookkeeping: route progress on the odometry (``/route``),
+    repetitions, the finish after ``laps``."""
+
+    def __init__(self, course: Course, start: RobotState, laps: int) -> None:
+        self.tracker = RouteTracker(course, start.odom.x_m, start.odom.y_m)
+        self.laps = laps
+        self.reps_seen = 0
+
+    def before_plan(self, state: RobotState) -> None:
+        """Nothing: the route's goals need no pose outside the stack."""
+
+    def after_tick(self, rec: RunRecorder, state: RobotState) -> bool:
+        """Record the route status; True when the run is finished."""
+        t, od = state.t_s, state.odom
+        status = self.tracker.update(od.x_m, od.y_m)
+        rec.route(t, status.progress_m, status.repetitions, status.lateral_error_m,
+                  status.left_course)
+        if status.repetitions > self.reps_seen:
+            self.reps_seen = status.repetitions
+            rec.event(t, "repetition", str(self.reps_seen))
+        if status.repetitions >= self.laps or status.finished:
+            rec.event(t, "finish", f"{status.repetitions} repetitions")
+            return True
+        return False
+
+
+class _ExploreTask:
+    """The explore task's per-tick bookkeeping, as the simulator's explore trial
+    (:func:`~tacplan.experiments.explore.run_explore`) but on the odometry pose: the body's
+    heading for the frontier choice, the frontiers and goals for the operator and
+    ``/events``, the finish when the odometry pose enters the course's egress (a robot has
+    no truth: the operator confirms where it stopped)."""
+
+    def __init__(self, course: Course, goals: FrontierGoals) -> None:
+        assert course.egress is not None  # shortest_egress_m checked it
+        self.egress = course.egress
+        self.goals = goals
+        self.shown: object = None
+        self.n_goals = 0
+        self.egress_t: float | None = None
+
+    def before_plan(self, state: RobotState) -> None:
+        """The frontier choice (between ticks) weighs turns from the body's heading."""
+        self.goals.heading_rad = state.odom.yaw_rad
+
+    def after_tick(self, rec: RunRecorder, state: RobotState) -> bool:
+        """Record new frontiers and goals; True once the odometry pose is in the egress."""
+        t, g = state.t_s, self.goals
+        if g.last_frontiers is not self.shown:  # searched again: show them
+            self.shown = g.last_frontiers
+            rec.operator.frontiers(t, [(f.x_m, f.y_m, f.gain_m2) for f in g.last_frontiers],
+                                   g.current())
+        while self.n_goals < len(g.history):
+            _, gx, gy, gs = g.history[self.n_goals]
+            rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
+            self.n_goals += 1
+        if point_in_polygon(np.array([[state.odom.x_m, state.odom.y_m]]), self.egress)[0]:
+            rec.event(t, "finish", "egress reached (odometry)")
+            self.egress_t = t
+            return True
+        return False
+
+
 def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
               progress: Callable[[float, float], None] | None = None,
               on_tick: Callable[[TickResult], None] | None = None,
@@ -257,14 +365,23 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
         if off > START_TOLERANCE_M:
             log.warning("the odometry starts %.2f m from %s's start pose: the route will be "
                         "offset by as much", off, course.name)
-        world, stack = course_world_and_stack(config, course, alg,
-                                              (start.odom.x_m, start.odom.y_m), "thread")
-        tracker = RouteTracker(course, start.odom.x_m, start.odom.y_m)
+        task: _RouteTask | _ExploreTask
+        if spec.task == "explore":
+            shortest = shortest_egress_m(course, config)  # InputError without an egress
+            world = WorldModel(config, course.grid_geometry(
+                config.grid.resolution_m, config.rays.horizon_m + 0.5))
+            stack, goals = build_explore_stack(config, world, spec.explore_spec(), "thread")
+            task = _ExploreTask(course, goals)
+        else:
+            world, stack = course_world_and_stack(config, course, alg,
+                                                  (start.odom.x_m, start.odom.y_m), "thread")
+            task = _RouteTask(course, start, spec.laps)
         limit_s = (course.time_limit_s * spec.laps if spec.time_limit_s is None
                    else spec.time_limit_s)
         meta = RunMeta.create(config, None, course=course.name, policy=spec.policy,
                               gate=alg.gate, planner=str(alg.planner), robot=spec.robot,
-                              laps=str(spec.laps), time_limit_s=f"{limit_s:g}",
+                              task=spec.task, laps=str(spec.laps),
+                              time_limit_s=f"{limit_s:g}",
                               frame="odometry (= course frame at the start pose)")
         live = None if spec.live is None else dataclasses.replace(spec.live, speed=0.0)
         sink = McapRecorder(spec.log_path, meta, live=live) if spec.log_path is not None \
@@ -289,7 +406,6 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
     wall0 = time.perf_counter()
     t_first: float | None = None
     next_stats = next_progress = 0.0
-    reps_seen = 0
 
     def drain(t_now: float) -> str | None:
         """Record the driver's new events; the first fault's name, if any."""
@@ -322,15 +438,14 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
                     t_sent = time.perf_counter()
                     if on_tick is not None:
                         on_tick(res)
+                    task.before_plan(state)
                     stack.plan_between_ticks(state)
                     # -- bookkeeping outside the timed tick ---------------------------------
                     if t_first is None:
                         t_first = t
                     od = state.odom
-                    status = tracker.update(od.x_m, od.y_m)
                     record_tick(rec, world, state, samples, res)
-                    rec.route(t, status.progress_m, status.repetitions,
-                              status.lateral_error_m, status.left_course)
+                    finished = task.after_tick(rec, state)
                     age = (t - samples[-1].t_s) * 1e3 if samples else math.nan
                     loop = (t_sent - t_got) * 1e3
                     rec.recorder.record("/link", t, {
@@ -356,12 +471,8 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
                     if supervised and robot.latched:  # type: ignore[attr-defined]
                         end = fault or next((f for f, _ in reversed(faults)), "driver_fault")
                         break
-                    if status.repetitions > reps_seen:
-                        reps_seen = status.repetitions
-                        rec.event(t, "repetition", str(reps_seen))
-                    if status.repetitions >= spec.laps or status.finished:
-                        rec.event(t, "finish", f"{status.repetitions} repetitions")
-                        end = "finish"
+                    if finished:
+                        end = "finish" if spec.task == "route" else "egress"
                         break
                     if stuck.update(t, od.x_m, od.y_m):
                         rec.fault(t, "stuck", f"odometry moved < {spec.stuck_distance_m} m "
@@ -403,7 +514,20 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
                                 fatal_faults=FATAL_FAULTS + DRIVER_FAULTS)
     metrics = metrics_from_log(data, tspec)
     final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
-                                           "robot": spec.robot, "frame": "odometry"})
+                                           "robot": spec.robot, "frame": "odometry",
+                                           "task": spec.task})
+    explore = None
+    if isinstance(task, _ExploreTask):
+        g = world.geometry
+        area = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2
+        reached = task.egress_t is not None
+        ratio = (metrics.distance_m / shortest if reached and math.isfinite(shortest) and
+                 shortest > 0 else None)
+        explore = ExploreMetrics(metrics, task.egress_t is not None,
+                                 None if task.egress_t is None else task.egress_t - t_first,
+                                 shortest, ratio, area, len(task.goals.history),
+                                 stack.jammed_s)
     return RobotRunResult(spec, metrics, end, course, np.array(odom_xy).reshape(-1, 3),
                           final, spec.log_path, limit_s, wall,
-                          _loop_latency(loop_ms, age_ms, n_samples), link, tuple(faults))
+                          _loop_latency(loop_ms, age_ms, n_samples), link, tuple(faults),
+                          explore)

@@ -107,8 +107,9 @@ def draw_plan(cmap: ContactMap, result: PlanResult, out_path: str | Path,
     save_figure(fig, out_path)
 
 
-def draw_course(ax: plt.Axes, course) -> None:
-    """Walls, obstacles and the centre line of a simulator course (``tacplan.sim.Course``)."""
+def draw_course(ax: plt.Axes, course, route: bool = True) -> None:
+    """Walls, obstacles, the entry and egress regions (when the course has them) and, with
+    ``route``, the centre line of a simulator course (``tacplan.sim.Course``)."""
     for w in course.walls:
         ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], "-", color="#333333", lw=2)
     for ob in course.obstacles:
@@ -116,10 +117,17 @@ def draw_course(ax: plt.Axes, course) -> None:
             ax.add_patch(plt.Circle(ob.centre, ob.radius_m, color="#555555", alpha=0.8))
         else:
             ax.fill(ob.points[:, 0], ob.points[:, 1], color="#555555", alpha=0.8)
-    cl = course.route.centre_line
-    if course.route.closed:
-        cl = np.vstack([cl, cl[:1]])
-    ax.plot(cl[:, 0], cl[:, 1], "--", color="#2ca02c", lw=0.8, alpha=0.7, label="centre line")
+    for poly, colour, name in ((course.entry, "#2ca02c", "entry"),
+                               (course.egress, "#d62728", "egress")):
+        if poly is not None:
+            p = np.vstack([poly, poly[:1]])
+            ax.plot(p[:, 0], p[:, 1], "--", color=colour, lw=1.0, label=name)
+    if route:
+        cl = course.route.centre_line
+        if course.route.closed:
+            cl = np.vstack([cl, cl[:1]])
+        ax.plot(cl[:, 0], cl[:, 1], "--", color="#2ca02c", lw=0.8, alpha=0.7,
+                label="centre line")
     ax.set_aspect("equal")
 
 
@@ -128,7 +136,8 @@ def draw_trial(result, path: str | Path) -> None:
     odometry's) over the course, beside the final memory and occupancy the robot built."""
     cmap = result.final_map
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 7))
-    draw_course(a, result.course)
+    explore = hasattr(result.metrics, "time_to_egress_s")  # no centre line to follow
+    draw_course(a, result.course, route=not explore)
     if len(result.true_xy):
         a.plot(result.true_xy[:, 1], result.true_xy[:, 2], "-", color="#1f77b4", lw=1.2,
                label="true path")
@@ -142,7 +151,7 @@ def draw_trial(result, path: str | Path) -> None:
     m = result.metrics
     s = result.spec
     egress_s = getattr(m, "time_to_egress_s", None)
-    if hasattr(m, "time_to_egress_s"):  # an explore trial: no centre line to advance along
+    if explore:
         how = "no egress" if egress_s is None else f"egress in {egress_s:.1f} s"
     else:
         how = f"{m.repetitions} rep, {m.rate_of_advance_mps:.3f} m/s"

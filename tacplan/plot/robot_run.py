@@ -23,7 +23,8 @@ def draw_robot_run(result, path: str | Path) -> None:
         im = ax.imshow(mem, origin="lower", extent=_extent(cmap), cmap="inferno_r",
                        interpolation="nearest", alpha=0.9)
         fig.colorbar(im, ax=ax, shrink=0.6, label="memory M")
-    draw_course(ax, result.course)
+    ex = result.explore  # the explore task: no centre line, the egress instead
+    draw_course(ax, result.course, route=ex is None)
     for line in ax.lines:  # the course is a reference here, not what the robot saw
         line.set_alpha(0.35)
     xy = result.odom_xy
@@ -39,9 +40,14 @@ def draw_robot_run(result, path: str | Path) -> None:
     ax.legend(loc="best", fontsize=7)
     m = result.metrics
     c = cmap.counts()
-    ax.set_title(f"{result.spec.policy} on {result.spec.robot} (odometry frame): "
-                 f"{'success' if m.success else 'fail'} ({result.end}), "
-                 f"{m.progress_m:.2f} m, {m.rate_of_advance_mps:.3f} m/s\n"
+    if ex is None:
+        how = f"{m.progress_m:.2f} m, {m.rate_of_advance_mps:.3f} m/s"
+    else:
+        how = (f"{m.distance_m:.2f} m, " + ("no egress" if ex.time_to_egress_s is None
+                                             else f"egress in {ex.time_to_egress_s:.1f} s"))
+    ax.set_title(f"{result.spec.task} · {result.spec.policy} on {result.spec.robot} "
+                 f"(odometry frame): {'success' if m.success else 'fail'} ({result.end}), "
+                 f"{how}\n"
                  f"learned map: {c['free']} free, {c['occupied']} occupied cells; "
                  f"{len(cmap.contacts)} contacts", fontsize=9)
     save_figure(fig, path)

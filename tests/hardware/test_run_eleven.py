@@ -27,12 +27,14 @@ import pytest
 
 from tacplan.cli import main
 from tacplan.config import DEFAULT
+from tacplan.errors import InputError
 from tacplan.experiments.metrics import TrialMetrics
 from tacplan.experiments.robot_run import NEEDS_TRUTH, RobotRunSpec, run_robot
 from tacplan.hardware.wiring import load_wiring
-from tacplan.logs import log_info, read_log
+from tacplan.logs import METADATA_NAME, log_info, read_log
 from tacplan.sim.course import load_course
 from tacplan.sim.endpoint import SilEndpoint
+from tacplan.sim.geometry import point_in_polygon
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.types import Command, RobotState
 
@@ -47,9 +49,49 @@ def _sim_json_keys() -> set[str]:
     return set(m.to_json_dict()) | {"log", "end"}
 
 
-@pytest.fixture
-def endpoint(tmp_path):
-    robot = SimRobot(load_course("figure8"), SimParams(), np.random.default_rng(7), DEFAULT)
+#: A 1 m corridor: the explore task's egress 1.2 m east of the start (the sim's explore trial
+#: reaches it in 8.1-9.2 s on seeds 0-7, 8-10 frontier goals).
+CORRIDOR = """
+name = "sil-corridor"
+description = "A 1.0 m straight corridor, entry west, egress 1.2 m east"
+lane_m = 1.0
+time_limit_s = 60.0
+boundary = [[0.0, 0.0], [2.4, 0.0], [2.4, 1.0], [0.0, 1.0]]
+[start]
+x_m = 0.45
+y_m = 0.5
+yaw_deg = 0.0
+[entry]
+points = [[0.0, 0.0], [0.8, 0.0], [0.8, 1.0], [0.0, 1.0]]
+[egress]
+points = [[1.6, 0.0], [2.4, 0.0], [2.4, 1.0], [1.6, 1.0]]
+[[walls]]
+name = "south"
+start = [0.0, 0.0]
+end = [2.4, 0.0]
+[[walls]]
+name = "east"
+start = [2.4, 0.0]
+end = [2.4, 1.0]
+[[walls]]
+name = "north"
+start = [2.4, 1.0]
+end = [0.0, 1.0]
+[[walls]]
+name = "west"
+start = [0.0, 1.0]
+end = [0.0, 0.0]
+[route]
+closed = false
+start_line = [[0.8, 0.0], [0.8, 1.0]]
+finish_line = [[1.6, 0.0], [1.6, 1.0]]
+centre_line = [[0.45, 0.5], [2.0, 0.5]]
+max_deviation_m = 1.0
+"""
+
+
+def _serve(tmp_path, course: str):
+    robot = SimRobot(load_course(course), SimParams(), np.random.default_rng(7), DEFAULT)
     ep = SilEndpoint(robot, pty_link=str(tmp_path / "vesc"))
     c, t = ep.control_address, ep.tactile_address
     wiring = tmp_path / "wiring.toml"
@@ -58,7 +100,23 @@ def endpoint(tmp_path):
     wiring.write_text(f'[tactile]\naddress = "{t[0]}:{t[1]}"\ntimeout_periods = 83.0\n'
                       f'[esp32]\naddress = "{c[0]}:{c[1]}"\nstatus_timeout_s = 1.0\n'
                       f'[vesc]\nport = "{ep.vesc_port}"\ntelemetry_timeout_s = 1.0\n')
+    return ep, wiring
+
+
+@pytest.fixture
+def endpoint(tmp_path):
+    ep, wiring = _serve(tmp_path, "figure8")
     yield ep, wiring
+    ep.close()
+
+
+@pytest.fixture
+def corridor(tmp_path):
+    """The SIL endpoint on :data:`CORRIDOR`, and the course file."""
+    course = tmp_path / "corridor.toml"
+    course.write_text(CORRIDOR)
+    ep, wiring = _serve(tmp_path, str(course))
+    yield ep, wiring, course
     ep.close()
 
 
@@ -181,8 +239,8 @@ class _Truthless:
     """A SimRobot with the truth stripped and a driver-like supervision surface: it latches
     a fault at ``fault_at_s`` (sim time)."""
 
-    def __init__(self, fault_at_s: float) -> None:
-        self.sim = SimRobot(load_course("figure8"), SimParams(), np.random.default_rng(3),
+    def __init__(self, fault_at_s: float, course: str = "figure8") -> None:
+        self.sim = SimRobot(load_course(course), SimParams(), np.random.default_rng(3),
                             DEFAULT)
         self.fault_at_s = fault_at_s
         self.latched = False
@@ -276,3 +334,80 @@ def test_cli_errors_name_the_option(tmp_path, capsys):
     assert main(["run", "--robot", "eleven", "--config", str(EXAMPLE), "--time-limit", "-1",
                  "--out", str(tmp_path)]) == 2
     assert "--time-limit" in capsys.readouterr().err
+
+
+def _in_egress(course: str, x_m: float, y_m: float) -> bool:
+    return bool(point_in_polygon(np.array([[x_m, y_m]]), load_course(course).egress)[0])
+
+
+def test_explore_runs_on_eleven_to_the_egress_through_the_hardware_path(corridor, tmp_path,
+                                                                         capsys):
+    ep, wiring, course = corridor
+    out = tmp_path / "out"
+    rc = main(["run", "--task", "explore", "--robot", "eleven", "--config", str(wiring),
+               "--course", str(course), "--json", "--out", str(out), "--no-progress",
+               "--png"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary["end"] == "egress" and summary["success"], summary
+    assert summary["faults"] == {} and summary["link"]["samples_lost"] == 0
+    ex = summary["explore"]
+    assert ex["reached_egress"] and ex["goals_chosen"] >= 2, ex
+    # nothing between the start (0.45, 0.5) and the egress (x >= 1.6): the straight line
+    assert ex["shortest_egress_m"] == pytest.approx(1.15, abs=0.05)
+    assert ex["path_ratio"] == pytest.approx(summary["distance_m"] / ex["shortest_egress_m"])
+    assert 0.3 < ex["explored_area_m2"] <= 2.4  # touch-confirmed, inside the 2.4 m² corridor
+    # the endpoint's truth: the body really is at the egress, it never hit a wall, and the
+    # run ended with the robot stopped
+    true = ep.robot.state().true_pose
+    assert true.x_m > 1.5 and ep.robot.body_collisions == 0, true
+    assert ep.last_received == (0.0, 0.0) and ep.body_command == (0.0, 0.0)
+    data = read_log(summary["log"], allow_unfinished=False)
+    ev = data.messages["/events"]
+    assert sum(e["kind"] == "goal" for e in ev) == ex["goals_chosen"]
+    assert [e["detail"] for e in ev if e["kind"] == "finish"] == ["egress reached (odometry)"]
+    assert data.count("/scene/frontiers") >= 1 and data.count("/path") >= 1
+    assert data.count("/route") == 0 and data.count("/true_pose") == 0
+    assert data.metadata[METADATA_NAME]["task"] == "explore"
+    stem = out / "corridor-explore-layered-dstar-eleven"
+    saved = json.loads(stem.with_suffix(".json").read_text())
+    assert saved["summary"] == summary and saved["run"]["task"] == "explore"
+    assert Path(summary["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_explore_metrics_on_a_robot_come_from_the_odometry_and_the_learned_map(tmp_path):
+    course = tmp_path / "corridor.toml"
+    course.write_text(CORRIDOR)
+    robot = _Truthless(fault_at_s=math.inf, course=str(course))
+    res = run_robot(RobotRunSpec(course=str(course), task="explore"), DEFAULT, robot,
+                    handle_signals=False)
+    ex = res.explore
+    assert res.end == "egress" and res.metrics.success and ex is not None, res.end
+    assert robot.closed == 1 and robot.sent[-1] == Command.stop()
+    od = res.odom_xy[-1]
+    assert _in_egress(str(course), od[1], od[2])  # ended as the odometry entered it
+    assert not _in_egress(str(course), *res.odom_xy[-2, 1:])
+    tp = robot.sim.state().true_pose  # the hidden truth: there too, within the drift
+    assert tp.x_m > 1.5 and robot.sim.body_collisions == 0
+    assert ex.time_to_egress_s == pytest.approx(od[0] - res.odom_xy[0, 0], abs=0.02)
+    g = res.final_map.geometry
+    assert ex.explored_area_m2 == pytest.approx(res.final_map.counts()["free"] *
+                                                g.resolution_m ** 2)
+    d = float(np.sum(np.hypot(*np.diff(res.odom_xy[:, 1:], axis=0).T)))
+    assert ex.path_ratio == pytest.approx(d / ex.shortest_egress_m, rel=0.02)
+    assert ex.goals_chosen >= 2
+    s = res.summary()
+    assert s["explore"]["reached_egress"] and s["body_collisions"] is None
+
+
+def test_explore_on_a_robot_rejects_what_it_cannot_run(tmp_path, capsys):
+    base = ["run", "--task", "explore", "--robot", "eleven", "--config", str(EXAMPLE),
+            "--out", str(tmp_path / "out")]
+    assert main([*base, "--course", "figure8"]) == 2  # no [egress] region
+    assert "egress" in capsys.readouterr().err
+    assert main([*base, "--course", "room-clutter", "--laps", "2"]) == 2
+    assert "--laps 2" in capsys.readouterr().err
+    assert main([*base, "--course", "room-clutter", "--policy", "m3"]) == 2
+    assert "needs a global layer" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing written, no robot contacted
+    with pytest.raises(InputError, match="--task 'swim'"):
+        RobotRunSpec(task="swim").check()
