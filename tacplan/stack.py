@@ -526,9 +526,12 @@ class Stack:
         return cls(config, world, policy, guide, layer, gate)
 
     def close(self) -> None:
-        """Release the planner worker."""
+        """Release the planner worker (and the goal source's thread, if it has one)."""
         if self.global_layer is not None:
             self.global_layer.worker.close()
+            close = getattr(self.global_layer.goals, "close", None)
+            if close is not None:
+                close()
 
     def plan_between_ticks(self, state: RobotState) -> PlanResult | None:
         """The global layer's off-tick work (call after :meth:`tick`): request a replan

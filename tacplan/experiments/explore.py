@@ -37,6 +37,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -113,6 +114,13 @@ class FrontierGoals:
     and turns round in a lane instead of going on. Frontiers are searched at
     most every ``min_interval_s``. ``history`` keeps ``(t_s, x_m, y_m, score)`` of every
     choice.
+
+    With ``background`` (on a robot) the search for frontiers runs in a thread of its own on
+    a snapshot of the map (the occupancy state then, the cost field passed in: immutable),
+    so the control loop never waits for it; the goal is decided from its result at the
+    first call after it is done (until then the current goal stands). Without it (the
+    simulator) the search runs at once, deterministically. Either way the choice is the same
+    for the same map, pose and bans. :meth:`close` stops the thread.
     """
 
     def __init__(self, world: WorldModel, params: FrontierParams | None = None, *,
@@ -120,8 +128,13 @@ class FrontierGoals:
                  keep_m: float = 0.3, switch_ratio: float = 1.3, ban_s: float = 10.0,
                  min_interval_s: float = 0.5, commit: bool = False,
                  lift_bans: bool = False, ban_reached: bool = False,
-                 hold_near: bool = False, ahead_rad: float | None = None) -> None:
+                 hold_near: bool = False, ahead_rad: float | None = None,
+                 background: bool = False) -> None:
         self.world = world
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="frontiers") \
+            if background else None
+        self._job: Future | None = None
+        self._job_ctx: tuple[float, float, float, bool, np.ndarray] | None = None
         self.hold_near = hold_near
         self.ahead_rad = ahead_rad
         self.ban_reached = ban_reached
@@ -149,6 +162,16 @@ class FrontierGoals:
     def current(self) -> tuple[float, float] | None:
         """The goal last chosen."""
         return self._goal
+
+    @property
+    def searching(self) -> bool:
+        """A background search is under way (its result not yet decided on)."""
+        return self._job is not None
+
+    def close(self) -> None:
+        """Stop the background search thread (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
     def failed(self, status: PlanStatus, goal: tuple[float, float]) -> None:
         """Ban the goal a plan failed to reach and choose again at the next call."""
@@ -184,6 +207,10 @@ class FrontierGoals:
         self._t_s = t_s
         if self.origin_xy is None:
             self.origin_xy = (x_m, y_m)
+        if self._job is not None and self._job.done():
+            job, self._job = self._job, None
+            assert self._job_ctx is not None
+            self._decide(*self._job_ctx, job.result())
         g = self._goal
         if g is not None and t_s - self._chosen_s >= self.timeout_s:
             self._ban(g)
@@ -193,31 +220,56 @@ class FrontierGoals:
                 self._still_frontier(self.world.occupancy.state(), g):
             self._ban(g)  # reached and still not cleared: the arm cannot, do not come back
         due = g is None or reached or t_s - self._checked_s >= self.period_s
-        if due and t_s - self._checked_s >= self.min_interval_s:
+        if due and t_s - self._checked_s >= self.min_interval_s and self._job is None:
             self._choose(x_m, y_m, t_s, field, keep=not reached)
         return self._goal
 
     def _choose(self, x_m: float, y_m: float, t_s: float, field: CostField,
                 keep: bool) -> None:
+        """Search the frontiers on the map now (at once, or in the background thread) and
+        decide on the goal from what it finds."""
         self._checked_s = t_s
         self._bans = [b for b in self._bans if b[2] > t_s]
-        state = self.world.occupancy.state()
+        state = self.world.occupancy.state()  # a new array: the snapshot
+        args = (state, field, x_m, y_m, list(self._bans), self.heading_rad)
+        if self._pool is None:
+            self._decide(x_m, y_m, t_s, keep, state, self._search(*args))
+            return
+        self._job_ctx = (x_m, y_m, t_s, keep, state)
+        self._job = self._pool.submit(self._search, *args)
+
+    def _search(self, state: np.ndarray, field: CostField, x_m: float, y_m: float,
+                bans: list[tuple[float, float, float]], heading_rad: float | None
+                ) -> tuple[list[Frontier], Frontier | None, bool]:
+        """The frontiers not banned (best first), the near one ahead (``ahead_rad``) and
+        whether every frontier was banned and the bans lifted — from the arguments alone
+        (and the immutable parameters), so that it may run in a thread."""
         found: list[Frontier] = []
+        lifted = False
         geo = field.geometry  # the path distances, searched once for every call below
         win = known_window(state, geo, (x_m, y_m), self.params.reach_m + 2 * geo.resolution_m)
         dist = distance_field(field, (x_m, y_m), window=win)
         for params in (self.params, replace(self.params, clearance_m=0.0)):
             every = find_frontiers(state, field, (x_m, y_m), params, distance=dist,
-                                   heading_rad=self.heading_rad, origin_xy=self.origin_xy)
-            found = [f for f in every if not self._banned(f.x_m, f.y_m)]
+                                   heading_rad=heading_rad, origin_xy=self.origin_xy)
+            found = [f for f in every if not self._banned(f.x_m, f.y_m, bans)]
             if not found and every and self.lift_bans:
-                self._bans = []  # all banned: take them back rather than have no goal
-                self.bans_lifted += 1
+                bans = []  # all banned: take them back rather than have no goal
+                lifted = True
                 found = every
             if found or params.clearance_m == 0.0:
                 break  # none with clearance: a tight spot; try the others before giving up
+        ahead = self._near_ahead(state, field, x_m, y_m, dist, bans, heading_rad)
+        return found, ahead, lifted
+
+    def _decide(self, x_m: float, y_m: float, t_s: float, keep: bool, state: np.ndarray,
+                result: tuple[list[Frontier], Frontier | None, bool]) -> None:
+        """Take, keep or drop the goal on a search's result (the class doc's rules)."""
+        found, ahead, lifted = result
+        if lifted:
+            self._bans = []
+            self.bans_lifted += 1
         self.last_frontiers = found
-        ahead = self._near_ahead(state, field, x_m, y_m, dist)
         tops = found[:1] + ([ahead] if ahead is not None else [])
         if not tops:
             self._goal = None
@@ -237,31 +289,35 @@ class FrontierGoals:
         self._chosen_s = t_s
         self.history.append((t_s, best.x_m, best.y_m, best.score))
 
-    def _banned(self, x_m: float, y_m: float) -> bool:
-        """Whether ``(x, y)`` lies within ``keep_m`` of a banned goal."""
-        return any(math.hypot(x_m - bx, y_m - by) <= self.keep_m for bx, by, _ in self._bans)
+    def _banned(self, x_m: float, y_m: float,
+                bans: list[tuple[float, float, float]] | None = None) -> bool:
+        """Whether ``(x, y)`` lies within ``keep_m`` of a banned goal (of ``bans``, default
+        the current ones)."""
+        bans = self._bans if bans is None else bans
+        return any(math.hypot(x_m - bx, y_m - by) <= self.keep_m for bx, by, _ in bans)
 
     def _near_ahead(self, state: np.ndarray, field: CostField, x_m: float, y_m: float,
-                    dist: np.ndarray) -> Frontier | None:
+                    dist: np.ndarray, bans: list[tuple[float, float, float]],
+                    heading_rad: float | None) -> Frontier | None:
         """The best frontier nearer than ``min_distance_m`` within ``ahead_rad`` of the
         heading, moved out to ``min_distance_m`` along its bearing (class doc); None when
         off, without a heading, or when there is none (banned, or off the grid)."""
-        if self.ahead_rad is None or self.heading_rad is None:
+        if self.ahead_rad is None or heading_rad is None:
             return None
         d_min = self.params.min_distance_m
         g = self.world.geometry
         every = find_frontiers(state, field, (x_m, y_m), replace(self.params, min_distance_m=0.0),
-                               distance=dist, heading_rad=self.heading_rad,
+                               distance=dist, heading_rad=heading_rad,
                                origin_xy=self.origin_xy)
         for f in every:  # best first
             if f.distance_m >= d_min:
                 continue
             bearing = math.atan2(f.y_m - y_m, f.x_m - x_m)
-            if abs(wrap_angle(bearing - self.heading_rad)) > self.ahead_rad:
+            if abs(wrap_angle(bearing - heading_rad)) > self.ahead_rad:
                 continue
             gx, gy = x_m + d_min * math.cos(bearing), y_m + d_min * math.sin(bearing)
-            if g.cell_of(gx, gy) is None or self._banned(f.x_m, f.y_m) or \
-                    self._banned(gx, gy) or not self._clear(state, gx, gy):
+            if g.cell_of(gx, gy) is None or self._banned(f.x_m, f.y_m, bans) or \
+                    self._banned(gx, gy, bans) or not self._clear(state, gx, gy):
                 continue
             return replace(f, x_m=gx, y_m=gy)
         return None
@@ -477,7 +533,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
     """The layered stack of ``spec.policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by
     ``spec.inflation_m`` (None: ``[layered] inflation_m``); the planner ``worker_mode`` is
-    ``deferred`` in the simulator, ``thread`` on a robot (:class:`~tacplan.stack.PlanWorker`);
+    ``deferred`` in the simulator, ``thread`` on a robot (:class:`~tacplan.stack.PlanWorker`;
+    the frontier search then runs in a thread of its own too: ``FrontierGoals(background)``);
     the options of ``spec``:
 
     - ``body_guard`` (on): :class:`~tacplan.local.body_guard.BodyGuard` after the gate (no
@@ -573,7 +630,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
                           hold_near=spec.hold_near,
                           ahead_rad=None if spec.ahead_deg is None else
                           math.radians(spec.ahead_deg),
-                          lift_bans=spec.lift_bans)
+                          lift_bans=spec.lift_bans, background=worker_mode == "thread")
     worker = PlanWorker(worker_mode, lc.expansions_per_tick)
     cost = CostParams(memory_weight=lc.memory_weight, memory_ref=lc.memory_ref,
                       inflation_m=lc.inflation_m if spec.inflation_m is None

@@ -4,6 +4,8 @@ unknown-space courses, and one short explore trial per course."""
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -390,3 +392,61 @@ def test_a_goal_reached_while_still_a_frontier_is_banned_with_ban_reached(ban_re
     g3 = goals.goal(0.45, 0.5, 0.0, 4.0, field)  # back at the start, a re-choice later
     assert g3 is not None
     assert (math.hypot(g3[0] - g[0], g3[1] - g[1]) > goals.keep_m) == ban_reached
+
+
+def _decided(goals: FrontierGoals, here, t_s: float, field) -> tuple[float, float] | None:
+    """Call ``goals`` until its background search has been decided on (≤ 10 s)."""
+    t_end = time.monotonic() + 10.0
+    while True:
+        g = goals.goal(*here, 0.0, t_s, field)
+        if not goals.searching:
+            return g
+        assert time.monotonic() < t_end, "the background search never finished"
+        time.sleep(0.005)
+
+
+@pytest.mark.parametrize("ahead_deg", [None, 80.0])
+def test_a_background_search_chooses_as_the_search_at_once_on_the_map_it_was_given(
+        ahead_deg):
+    """On a robot the frontier search runs in a thread on a snapshot of the map: held until
+    the map has changed under it, it still decides exactly as the search at once did on the
+    map of the call (goal, frontiers, history), and later choices and bans agree too."""
+    world, cx, cy = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    ahead = None if ahead_deg is None else math.radians(ahead_deg)
+    now = FrontierGoals(world, ahead_rad=ahead)
+    bg = FrontierGoals(world, ahead_rad=ahead, background=True)
+    release = threading.Event()
+    search = bg._search
+
+    def held(*args):
+        assert release.wait(10.0)
+        return search(*args)
+
+    bg._search = held
+    here = (1.5, 0.5)
+    try:
+        for g in (now, bg):
+            g.heading_rad = 0.0
+        want = now.goal(*here, 0.0, 0.0, field)
+        assert want is not None
+        assert bg.goal(*here, 0.0, 0.0, field) is None and bg.searching  # not decided yet
+        assert bg.goal(*here, 0.0, 0.01, field) is None and bg.searching  # one at a time
+        # the corridor east of the patch becomes known while the search waits
+        world.mark_free(np.flatnonzero((cx >= 1.6) & (cx < 3.0) & (cy > 0.2) & (cy < 0.8)),
+                        -3.0)
+        release.set()
+        assert _decided(bg, here, 0.02, field) == want
+        assert bg.history == now.history and bg.last_frontiers == now.last_frontiers
+        # the next choice on the changed map, after a failed plan: the same again
+        field2 = CostField(world.geometry, world.occupancy.state(),
+                           params=CostParams(inflation_m=0.16))
+        for g in (now, bg):
+            g.failed(PlanStatus.NO_PATH, want)
+        want2 = now.goal(*here, 0.0, 1.0, field2)
+        assert _decided(bg, here, 1.0, field2) == want2 and want2 != want
+        assert [h[1:] for h in bg.history] == [h[1:] for h in now.history]
+    finally:
+        release.set()
+        bg.close()
