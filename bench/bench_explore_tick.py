@@ -15,7 +15,10 @@ and, side by side on the same maps (every ``--every``-th frontier choice of the 
 repeated ``--reps`` times, fastest kept; the robot positions and cost fields of those
 choices on the trial's final map), ``FrontierGoals._choose`` as configured against
 the same with the near-ahead candidates on (``ahead_rad`` 60°) — the ratio is what that
-option would add; and ``BodyGuard.sweep`` (touched and unconfirmed cells only) against the
+option would add — and the choice at once (the simulator) against what the control loop's
+thread spends when the search runs in the background (``FrontierGoals(background=True)``,
+on a robot: the map snapshot and the submit), the same goals asserted; and
+``BodyGuard.sweep`` (touched and unconfirmed cells only) against the
 dense formulation it replaced (every cell of the window against every pose) on the same
 recorded calls (every ``--every-sweep``-th, with the log-odds of its time), both asserted to
 give the same check.
@@ -225,6 +228,32 @@ def main() -> int:
                 ex.FrontierGoals._choose(goals, x, y, t, field, keep=False)
                 best = min(best, time.perf_counter_ns() - t1)
             out.append(best)
+    # the same choices with the search in the background (as on a robot): what the loop's
+    # thread spends (the map snapshot and the submit) against the choice at once; the goal
+    # each decides on asserted equal
+    at_once, loop_share = [], []
+    twin = ex.FrontierGoals(goals.world, goals.params, ahead_rad=None)
+    bg = ex.FrontierGoals(goals.world, goals.params, ahead_rad=None, background=True)
+    try:
+        for x, y, t, field, heading in samples:
+            best_now = best_bg = math.inf
+            for _ in range(args.reps):
+                for fg in (twin, bg):
+                    fg._goal, fg._bans, fg.heading_rad = None, [], heading
+                t1 = time.perf_counter_ns()
+                ex.FrontierGoals._choose(twin, x, y, t, field, keep=False)
+                t2 = time.perf_counter_ns()
+                ex.FrontierGoals._choose(bg, x, y, t, field, keep=False)
+                t3 = time.perf_counter_ns()
+                best_now, best_bg = min(best_now, t2 - t1), min(best_bg, t3 - t2)
+                assert bg._job is not None and bg._job_ctx is not None
+                job, bg._job = bg._job, None
+                bg._decide(*bg._job_ctx, job.result())
+                assert bg.current() == twin.current(), (bg.current(), twin.current())
+            at_once.append(best_now)
+            loop_share.append(best_bg)
+    finally:
+        bg.close()
     if plain:
         p, a = np.array(plain), np.array(ahead)
         print(f"frontier choice on {len(p)} of the trial's maps (fastest of {args.reps}; the "
@@ -232,6 +261,11 @@ def main() -> int:
         print(f"  as configured                  {_q(p)} ms")
         print(f"  with near-ahead candidates     {_q(a)} ms")
         print(f"  ratio ahead / configured       median {np.median(a / p):.2f}")
+        n, b = np.array(at_once), np.array(loop_share)
+        print(f"  at once (simulator), ahead off {_q(n)} ms")
+        print(f"  background (robot), the loop's share (snapshot + submit) {_q(b)} ms "
+              "(same goals asserted)")
+        print(f"  ratio at once / loop's share   median {np.median(n / b):.1f}")
     return 0
 
 
