@@ -681,6 +681,46 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
                  math.radians(spec.sense_amp_deg)), goals
 
 
+class GoalRecorder:
+    """Records what an explore run's frontier goals did, for the operator (``/scene/
+    frontiers``, each new search's frontiers and the goal) and ``/events`` (a ``goal`` event
+    per choice); the simulator's trial and the robot's run alike."""
+
+    def __init__(self, goals: FrontierGoals) -> None:
+        self.goals = goals
+        self._shown: list[Frontier] | None = None
+        self._n_goals = 0
+
+    def record(self, rec: RunRecorder, t_s: float) -> None:
+        """Record what is new since the last call."""
+        g = self.goals
+        if g.last_frontiers is not self._shown:  # searched again: show them
+            self._shown = g.last_frontiers
+            rec.operator.frontiers(t_s, [(f.x_m, f.y_m, f.gain_m2) for f in self._shown],
+                                   g.current())
+        while self._n_goals < len(g.history):
+            _, gx, gy, gs = g.history[self._n_goals]
+            rec.event(t_s, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
+            self._n_goals += 1
+
+
+def explore_metrics(base: TrialMetrics, egress_t: float | None, t0: float | None,
+                    shortest_m: float, world: WorldModel, goals: FrontierGoals,
+                    jammed_s: float) -> ExploreMetrics:
+    """An explore run's metrics (module docstring) from the log's ``base`` metrics, the time
+    the egress was reached (None: not) and of the first tick, the shortest egress path, the
+    final world model (explored area: its FREE cells × the cell area) and the goals chosen;
+    the simulator's trial and the robot's run alike (their distance: true / odometry)."""
+    reached = egress_t is not None
+    g = world.geometry
+    explored = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2
+    ratio = (base.distance_m / shortest_m if reached and math.isfinite(shortest_m) and
+             shortest_m > 0 else None)
+    return ExploreMetrics(base, reached,
+                          None if egress_t is None or t0 is None else egress_t - t0,
+                          shortest_m, ratio, explored, len(goals.history), jammed_s)
+
+
 def run_explore(spec: ExploreSpecIn, config: Config,
                 progress: Callable[[float, float], None] | None = None,
                 on_tick: Callable[[TickResult], None] | None = None) -> ExploreResult:
@@ -702,7 +742,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     sink = McapRecorder(spec.log_path, meta, live=spec.live) if spec.log_path is not None \
         else MemoryRecorder(meta, live=spec.live)
     rec = RunRecorder(sink, spec.record)
-    shown_frontiers: list[Frontier] | None = None
+    shown = GoalRecorder(goals)
     limit_s = spec.time_limit_s if spec.time_limit_s is not None else course.time_limit_s
     egress, boundary = course.egress, course.boundary
     stuck = StuckDetector(spec.stuck_window_s, spec.stuck_distance_m)
@@ -713,7 +753,6 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     t0: float | None = None
     wall0 = time.perf_counter()
     next_progress = 0.0
-    n_goals = 0
     try:
         rec.event(0.0, "start", f"explore {course.name} {spec.policy} {spec.lighting} seed "
                                 f"{spec.seed}")
@@ -731,14 +770,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
             # -- bookkeeping outside the timed tick --------------------------------------
             tp = state.true_pose
             record_tick(rec, world, state, samples, res)
-            if goals.last_frontiers is not shown_frontiers:  # searched again: show them
-                shown_frontiers = goals.last_frontiers
-                rec.operator.frontiers(t, [(f.x_m, f.y_m, f.gain_m2) for f in shown_frontiers],
-                                       goals.current())
-            while n_goals < len(goals.history):
-                _, gx, gy, gs = goals.history[n_goals]
-                rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
-                n_goals += 1
+            shown.record(rec, t)
             true_xy.append((t, tp.x_m, tp.y_m))
             odom_xy.append((t, state.odom.x_m, state.odom.y_m))
             here = np.array([[tp.x_m, tp.y_m]])
@@ -772,14 +804,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     wall = time.perf_counter() - wall0
     data = read_back(spec.log_path, sink)
     base = metrics_from_log(data, trial_spec(course, config, 1, time_limit_s=limit_s))
-    reached = egress_t is not None
-    g = world.geometry
-    explored = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2
-    ratio = (base.distance_m / shortest if reached and math.isfinite(shortest) and
-             shortest > 0 else None)
-    metrics = ExploreMetrics(base, reached,
-                             None if egress_t is None or t0 is None else egress_t - t0,
-                             shortest, ratio, explored, len(goals.history), stack.jammed_s)
+    metrics = explore_metrics(base, egress_t, t0, shortest, world, goals, stack.jammed_s)
     final = contact_map_from_world(world, {"course": course.name, "policy": spec.policy,
                                            "seed": spec.seed, "lighting": spec.lighting,
                                            "task": "explore"})

@@ -81,7 +81,9 @@ from tacplan.experiments.explore import (
     ExploreMetrics,
     ExploreSpecIn,
     FrontierGoals,
+    GoalRecorder,
     build_explore_stack,
+    explore_metrics,
     shortest_egress_m,
 )
 from tacplan.experiments.metrics import FATAL_FAULTS, TrialMetrics, metrics_from_log
@@ -96,7 +98,6 @@ from tacplan.live import LiveOptions
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
-from tacplan.maps.occupancy import FREE
 from tacplan.maps.world import WorldModel
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.geometry import point_in_polygon
@@ -315,8 +316,7 @@ class _ExploreTask:
         assert course.egress is not None  # shortest_egress_m checked it
         self.egress = course.egress
         self.goals = goals
-        self.shown: object = None
-        self.n_goals = 0
+        self.shown = GoalRecorder(goals)
         self.egress_t: float | None = None
 
     def before_plan(self, state: RobotState) -> None:
@@ -325,15 +325,8 @@ class _ExploreTask:
 
     def after_tick(self, rec: RunRecorder, state: RobotState) -> bool:
         """Record new frontiers and goals; True once the odometry pose is in the egress."""
-        t, g = state.t_s, self.goals
-        if g.last_frontiers is not self.shown:  # searched again: show them
-            self.shown = g.last_frontiers
-            rec.operator.frontiers(t, [(f.x_m, f.y_m, f.gain_m2) for f in g.last_frontiers],
-                                   g.current())
-        while self.n_goals < len(g.history):
-            _, gx, gy, gs = g.history[self.n_goals]
-            rec.event(t, "goal", f"frontier ({gx:.3f}, {gy:.3f}) score {gs:.4f}")
-            self.n_goals += 1
+        t = state.t_s
+        self.shown.record(rec, t)
         if point_in_polygon(np.array([[state.odom.x_m, state.odom.y_m]]), self.egress)[0]:
             rec.event(t, "finish", "egress reached (odometry)")
             self.egress_t = t
@@ -518,15 +511,8 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
                                            "task": spec.task})
     explore = None
     if isinstance(task, _ExploreTask):
-        g = world.geometry
-        area = float(np.count_nonzero(world.occupancy.state() == FREE)) * g.resolution_m ** 2
-        reached = task.egress_t is not None
-        ratio = (metrics.distance_m / shortest if reached and math.isfinite(shortest) and
-                 shortest > 0 else None)
-        explore = ExploreMetrics(metrics, task.egress_t is not None,
-                                 None if task.egress_t is None else task.egress_t - t_first,
-                                 shortest, ratio, area, len(task.goals.history),
-                                 stack.jammed_s)
+        explore = explore_metrics(metrics, task.egress_t, t_first, shortest, world,
+                                  task.goals, stack.jammed_s)
     return RobotRunResult(spec, metrics, end, course, np.array(odom_xy).reshape(-1, 3),
                           final, spec.log_path, limit_s, wall,
                           _loop_latency(loop_ms, age_ms, n_samples), link, tuple(faults),
