@@ -87,8 +87,11 @@ def _sim_endpoint(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         c, t = ep.control_address, ep.tactile_address
+        cs = robot.course.start
         print(f"sim-endpoint: control udp {c[0]}:{c[1]}, tactile udp {t[0]}:{t[1]}, "
-              f"vesc {ep.vesc_port}", flush=True)
+              f"vesc {ep.vesc_port}; course {robot.course.name} (the robot at its start "
+              f"({cs.x_m:.2f}, {cs.y_m:.2f}); run with the same --course), seed {args.seed}",
+              flush=True)
         done.wait(args.duration_s)
         print(f"sim-endpoint: {ep.ticks} ticks, {len(ep.stops)} watchdog stops, "
               f"{ep.heartbeats} heartbeats", flush=True)

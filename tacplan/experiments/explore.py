@@ -269,6 +269,10 @@ class FrontierGoals:
         if lifted:
             self._bans = []
             self.bans_lifted += 1
+        elif self._pool is not None:  # goals banned while the search ran stay out
+            found = [f for f in found if not self._banned(f.x_m, f.y_m)]
+            if ahead is not None and self._banned(ahead.x_m, ahead.y_m):
+                ahead = None
         self.last_frontiers = found
         tops = found[:1] + ([ahead] if ahead is not None else [])
         if not tops:

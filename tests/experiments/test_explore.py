@@ -450,3 +450,31 @@ def test_a_background_search_chooses_as_the_search_at_once_on_the_map_it_was_giv
     finally:
         release.set()
         bg.close()
+
+
+def test_a_goal_banned_while_the_background_search_runs_is_not_chosen_from_it():
+    """A plan to a goal fails (banned) while a background search, started before, runs:
+    its result must not bring the goal back; the choice is the one the search at once makes
+    with the ban in place."""
+    world, _, _ = _patch_world()
+    field = CostField(world.geometry, world.occupancy.state(),
+                      params=CostParams(inflation_m=0.16))
+    here = (0.45, 0.5)
+    first = FrontierGoals(world).goal(*here, 0.0, 0.0, field)  # what any search picks first
+    assert first is not None
+    now = FrontierGoals(world)
+    now.failed(PlanStatus.NO_PATH, first)
+    want = now.goal(*here, 0.0, 0.0, field)
+    assert want is not None and math.hypot(want[0] - first[0], want[1] - first[1]) > now.keep_m
+    bg = FrontierGoals(world, background=True)
+    release = threading.Event()
+    search = bg._search
+    bg._search = lambda *a: (release.wait(10.0), search(*a))[1]
+    try:
+        assert bg.goal(*here, 0.0, 0.0, field) is None and bg.searching
+        bg.failed(PlanStatus.NO_PATH, first)  # while it runs, on bans without it
+        release.set()
+        assert _decided(bg, here, 0.01, field) == want
+    finally:
+        release.set()
+        bg.close()
