@@ -50,6 +50,7 @@ from tacplan.experiments.metrics import TrialMetrics, metrics_from_log
 from tacplan.experiments.trial import (
     LIGHTING,
     StuckDetector,
+    course_world,
     read_back,
     record_tick,
     trial_spec,
@@ -736,8 +737,7 @@ def run_explore(spec: ExploreSpecIn, config: Config,
     rng = np.random.default_rng(spec.seed)
     sim_params = SimParams.from_config(config)
     robot = SimRobot(course, sim_params, rng, config, lighting=spec.lighting)
-    margin = config.rays.horizon_m + 0.5
-    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+    world = course_world(config, course)
     stack, goals = build_explore_stack(config, world, spec)
     alg = algorithm(spec.policy, spec.gate)
     meta = RunMeta.create(config, spec.seed, course=course.name, policy=spec.policy,

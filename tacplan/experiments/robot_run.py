@@ -89,6 +89,7 @@ from tacplan.experiments.explore import (
 from tacplan.experiments.metrics import FATAL_FAULTS, TrialMetrics, metrics_from_log
 from tacplan.experiments.trial import (
     StuckDetector,
+    course_world,
     course_world_and_stack,
     read_back,
     record_tick,
@@ -98,7 +99,6 @@ from tacplan.live import LiveOptions
 from tacplan.logs import McapRecorder, MemoryRecorder, RecordOptions, RunMeta, RunRecorder
 from tacplan.maps.build import contact_map_from_world
 from tacplan.maps.contact_map import ContactMap
-from tacplan.maps.world import WorldModel
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.geometry import point_in_polygon
 from tacplan.sim.route import RouteTracker
@@ -361,8 +361,7 @@ def run_robot(spec: RobotRunSpec, config: Config, robot: Robot,
         task: _RouteTask | _ExploreTask
         if spec.task == "explore":
             shortest = shortest_egress_m(course, config)  # InputError without an egress
-            world = WorldModel(config, course.grid_geometry(
-                config.grid.resolution_m, config.rays.horizon_m + 0.5))
+            world = course_world(config, course)
             stack, goals = build_explore_stack(config, world, spec.explore_spec(), "thread")
             task = _ExploreTask(course, goals)
         else:

@@ -150,14 +150,20 @@ class StuckDetector:
         return max(xmax - x_old, x_old - xmin, ymax - y_old, y_old - ymin) < self.distance_m
 
 
+def course_world(config: Config, course: Course) -> WorldModel:
+    """An empty world model on ``course``'s grid, with a ray horizon's margin (+ 0.5 m) so
+    that rays from anywhere on the course stay on the grid."""
+    margin = config.rays.horizon_m + 0.5
+    return WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+
+
 def course_world_and_stack(config: Config, course: Course, alg: Algorithm,
                            start_xy: tuple[float, float], worker_mode: str = "deferred"
                            ) -> tuple[WorldModel, Stack]:
     """The world model on ``course``'s grid (with a ray horizon's margin) and the stack of
     ``alg`` following the course's route from ``start_xy`` (world frame); the planner
     ``worker_mode`` is ``deferred`` in the simulator, ``thread`` on a robot."""
-    margin = config.rays.horizon_m + 0.5  # rays from anywhere on the course stay on the grid
-    world = WorldModel(config, course.grid_geometry(config.grid.resolution_m, margin))
+    world = course_world(config, course)
     route = course.route
     stack = Stack.build(config, world, alg, route.centre_line, route.closed, start_xy,
                         worker_mode=worker_mode)

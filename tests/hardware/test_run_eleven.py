@@ -49,45 +49,8 @@ def _sim_json_keys() -> set[str]:
     return set(m.to_json_dict()) | {"log", "end"}
 
 
-#: A 1 m corridor: the explore task's egress 1.2 m east of the start (the sim's explore trial
-#: reaches it in 8.1-9.2 s on seeds 0-7, 8-10 frontier goals).
-CORRIDOR = """
-name = "sil-corridor"
-description = "A 1.0 m straight corridor, entry west, egress 1.2 m east"
-lane_m = 1.0
-time_limit_s = 60.0
-boundary = [[0.0, 0.0], [2.4, 0.0], [2.4, 1.0], [0.0, 1.0]]
-[start]
-x_m = 0.45
-y_m = 0.5
-yaw_deg = 0.0
-[entry]
-points = [[0.0, 0.0], [0.8, 0.0], [0.8, 1.0], [0.0, 1.0]]
-[egress]
-points = [[1.6, 0.0], [2.4, 0.0], [2.4, 1.0], [1.6, 1.0]]
-[[walls]]
-name = "south"
-start = [0.0, 0.0]
-end = [2.4, 0.0]
-[[walls]]
-name = "east"
-start = [2.4, 0.0]
-end = [2.4, 1.0]
-[[walls]]
-name = "north"
-start = [2.4, 1.0]
-end = [0.0, 1.0]
-[[walls]]
-name = "west"
-start = [0.0, 1.0]
-end = [0.0, 0.0]
-[route]
-closed = false
-start_line = [[0.8, 0.0], [0.8, 1.0]]
-finish_line = [[1.6, 0.0], [1.6, 1.0]]
-centre_line = [[0.45, 0.5], [2.0, 0.5]]
-max_deviation_m = 1.0
-"""
+#: A 1 m corridor with its egress 1.2 m east of the start (the course file says more).
+CORRIDOR = ROOT / "tests" / "data" / "sil-corridor.toml"
 
 
 def _serve(tmp_path, course: str):
@@ -113,10 +76,8 @@ def endpoint(tmp_path):
 @pytest.fixture
 def corridor(tmp_path):
     """The SIL endpoint on :data:`CORRIDOR`, and the course file."""
-    course = tmp_path / "corridor.toml"
-    course.write_text(CORRIDOR)
-    ep, wiring = _serve(tmp_path, str(course))
-    yield ep, wiring, course
+    ep, wiring = _serve(tmp_path, str(CORRIDOR))
+    yield ep, wiring, CORRIDOR
     ep.close()
 
 
@@ -368,15 +329,14 @@ def test_explore_runs_on_eleven_to_the_egress_through_the_hardware_path(corridor
     assert data.count("/scene/frontiers") >= 1 and data.count("/path") >= 1
     assert data.count("/route") == 0 and data.count("/true_pose") == 0
     assert data.metadata[METADATA_NAME]["task"] == "explore"
-    stem = out / "corridor-explore-layered-dstar-eleven"
+    stem = out / "sil-corridor-explore-layered-dstar-eleven"
     saved = json.loads(stem.with_suffix(".json").read_text())
     assert saved["summary"] == summary and saved["run"]["task"] == "explore"
     assert Path(summary["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_explore_metrics_on_a_robot_come_from_the_odometry_and_the_learned_map(tmp_path):
-    course = tmp_path / "corridor.toml"
-    course.write_text(CORRIDOR)
+def test_explore_metrics_on_a_robot_come_from_the_odometry_and_the_learned_map():
+    course = CORRIDOR
     robot = _Truthless(fault_at_s=math.inf, course=str(course))
     res = run_robot(RobotRunSpec(course=str(course), task="explore"), DEFAULT, robot,
                     handle_signals=False)
