@@ -13,10 +13,13 @@ corrected):
   steps between them.
 - **Explored area** (m²): ``known`` = FREE + OCCUPIED cells × cell area; ``swept`` = cells
   with negative evidence (log-odds < 0: swept by the tentacle without contact or stood on).
-- **Obstacles**: connected components of OCCUPIED cells under 8-connectivity
-  (``scipy.ndimage.label``), components of fewer than ``min_obstacle_cells`` dropped; each
-  with its cell count, area (cells × cell area), centroid (mean of its cell centres) and
-  bounding box (outer cell edges).
+- **Obstacles**: the *fragments* are the connected components of OCCUPIED cells under
+  8-connectivity (``scipy.ndimage.label``), those of fewer than ``min_obstacle_cells``
+  dropped. A wall the arm touched here and there is many fragments: fragments whose cell
+  centres come within ``merge_gap_m`` of each other (the robot's width: it cannot pass
+  between them) are one obstacle, and so on transitively (single linkage). Each obstacle
+  has its cell count, area (cells × cell area), centroid (mean of its cell centres),
+  bounding box (outer cell edges), and its fragments with their bounding boxes.
 - **Narrow passages**: ``c(x)`` is the distance from a cell centre to the nearest OCCUPIED
   cell centre (every occupied cell, also those of components below the obstacle minimum: a
   single contact on a post bounds a gap as well as a wall does; ``distance_transform_edt``
@@ -63,7 +66,7 @@ edge touches, so a wall lying on a cell boundary occupies both cells beside it).
   OCCUPIED learned cell centre lies within ``found_tol_m`` (0.10 m) of it; *reached* when the
   true trajectory came within the robot's tactile reach (mount + arm length) + ``found_tol_m``
   of it — the ones touch could have found;
-- a **false obstacle** is a learned component none of whose cells lies within
+- a **false obstacle** is a learned obstacle none of whose cells lies within
   ``found_tol_m`` of any true geometry (or inside a solid);
 - **map accuracy** on the known cells (those the robot touched or swept: FREE or OCCUPIED):
   the confusion table truth × learned, the agreement (diagonal / known cells), and per class
@@ -88,6 +91,9 @@ from typing import Any
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from tacplan.config import Config
 from tacplan.errors import InputError
@@ -114,6 +120,7 @@ class DescribeParams:
     Lengths in metres, angles in radians. Raises InputError naming a bad value."""
 
     min_obstacle_cells: int = 2
+    merge_gap_m: float = 0.28
     narrow_width_m: float = 1.2
     tight_width_m: float = 0.6
     min_passage_m: float = 0.1
@@ -126,6 +133,7 @@ class DescribeParams:
 
     def __post_init__(self) -> None:
         checks = (("min_obstacle_cells", self.min_obstacle_cells >= 1),
+                  ("merge_gap_m", self.merge_gap_m >= 0),
                   ("narrow_width_m", self.narrow_width_m > 0),
                   ("tight_width_m", 0 < self.tight_width_m <= self.narrow_width_m),
                   ("min_passage_m", self.min_passage_m >= 0),
@@ -141,23 +149,28 @@ class DescribeParams:
 
     @classmethod
     def from_config(cls, config: Config) -> DescribeParams:
-        """Defaults with the robot's half width as inflation and its tactile reach."""
+        """Defaults with the robot's half width as inflation, its width as the merge gap,
+        and its tactile reach."""
         tc = config.tentacle
-        return cls(inflation_m=0.5 * config.robot.width_m,
+        return cls(inflation_m=0.5 * config.robot.width_m, merge_gap_m=config.robot.width_m,
                    reach_m=math.hypot(tc.mount_x_m, tc.mount_y_m) + tc.arm_length_m)
 
 
 # ----------------------------------------------------------------------------- values
 @dataclass(frozen=True, slots=True)
 class Obstacle:
-    """One learned obstacle: 8-connected OCCUPIED cells. ``bbox_m`` = (x0, y0, x1, y1)
-    outer cell edges; ``centroid_m`` mean cell centre; ``area_m2`` cells × cell area."""
+    """One learned obstacle: its touched fragments (8-connected OCCUPIED cells), closer to
+    each other than the merge gap. ``bbox_m`` = (x0, y0, x1, y1) outer cell edges of all
+    of them, ``parts_m`` each fragment's; ``centroid_m`` mean cell centre; ``area_m2``
+    cells × cell area."""
 
     id: int
     cells: int
     area_m2: float
     centroid_m: tuple[float, float]
     bbox_m: tuple[float, float, float, float]
+    fragments: int = 1
+    parts_m: tuple[tuple[float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -442,20 +455,62 @@ def route_length_m(poses: np.ndarray) -> float:
     return float(np.sum(np.hypot(*np.diff(poses[:, 1:3], axis=0).T)))
 
 
-def find_obstacles(state: np.ndarray, geometry: GridGeometry, min_cells: int = 1
-                   ) -> tuple[tuple[Obstacle, ...], np.ndarray]:
-    """8-connected components of OCCUPIED cells with at least ``min_cells`` cells, and the
-    label array (0 = none; labels renumbered 1..K in scipy's order, small ones dropped)."""
-    labels, k = ndimage.label(np.asarray(state) == OCCUPIED, structure=_EIGHT)
+def group_fragments(labels: np.ndarray, geometry: GridGeometry, gap_m: float
+                    ) -> np.ndarray:
+    """Group ids for the fragment labels ``1..K`` of ``labels`` (index 0 unused: 0): two
+    fragments are in one group when some cell centre of one lies within ``gap_m`` of some
+    cell centre of the other, and groups are closed under that (single linkage). Ids are
+    ``1..G`` in order of each group's lowest fragment label."""
+    k = int(labels.max(initial=0))
     if k == 0:
-        return (), labels
-    sizes = np.bincount(labels.ravel(), minlength=k + 1)
+        return np.zeros(1, dtype=np.int64)
+    iy, ix = np.nonzero(labels)
+    lab = labels[iy, ix]
+    cx, cy = geometry.cell_centre(ix, iy)
+    if gap_m > 0 and k > 1:
+        pairs = cKDTree(np.column_stack([cx, cy])).query_pairs(
+            gap_m * (1 + 1e-9), output_type="ndarray")
+        a, b = lab[pairs[:, 0]], lab[pairs[:, 1]]
+        cross = a != b
+        graph = coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])),
+                           shape=(k + 1, k + 1))
+    else:
+        graph = coo_matrix((k + 1, k + 1))
+    _, comp = connected_components(graph, directed=False)
+    order = {}
+    group = np.zeros(k + 1, dtype=np.int64)
+    for f in range(1, k + 1):  # renumber by lowest fragment label
+        group[f] = order.setdefault(int(comp[f]), len(order) + 1)
+    return group
+
+
+def find_obstacles(state: np.ndarray, geometry: GridGeometry, min_cells: int = 1,
+                   merge_gap_m: float = 0.0
+                   ) -> tuple[tuple[Obstacle, ...], np.ndarray]:
+    """The obstacles of a map and their label array (0 = none). Fragments are the
+    8-connected components of OCCUPIED cells with at least ``min_cells`` cells (scipy's
+    order); with ``merge_gap_m`` > 0 fragments closer than that are one obstacle
+    (:func:`group_fragments`), else each fragment is one. Labels ``1..N`` are the
+    obstacles' ids."""
+    frag, k = ndimage.label(np.asarray(state) == OCCUPIED, structure=_EIGHT)
+    if k == 0:
+        return (), frag
+    sizes = np.bincount(frag.ravel(), minlength=k + 1)
     keep = np.flatnonzero(sizes >= min_cells)
     keep = keep[keep > 0]
     remap = np.zeros(k + 1, dtype=np.int64)
     remap[keep] = np.arange(1, len(keep) + 1)
-    labels = remap[labels]
+    frag = remap[frag]
+    group = group_fragments(frag, geometry, merge_gap_m)
+    labels = group[frag]
     r = geometry.resolution_m
+
+    def box(ix: np.ndarray, iy: np.ndarray) -> tuple[float, float, float, float]:
+        return (float(geometry.origin_x_m + ix.min() * r),
+                float(geometry.origin_y_m + iy.min() * r),
+                float(geometry.origin_x_m + (ix.max() + 1) * r),
+                float(geometry.origin_y_m + (iy.max() + 1) * r))
+
     out = []
     slices = ndimage.find_objects(labels)
     for i, sl in enumerate(slices, start=1):
@@ -465,12 +520,11 @@ def find_obstacles(state: np.ndarray, geometry: GridGeometry, min_cells: int = 1
         iy = iy + sl[0].start
         ix = ix + sl[1].start
         cx, cy = geometry.cell_centre(ix, iy)
-        x0, y0 = geometry.origin_x_m + ix.min() * r, geometry.origin_y_m + iy.min() * r
-        x1, y1 = geometry.origin_x_m + (ix.max() + 1) * r, \
-            geometry.origin_y_m + (iy.max() + 1) * r
+        fl = frag[iy, ix]
+        parts = tuple(box(ix[fl == f], iy[fl == f]) for f in np.unique(fl))
         out.append(Obstacle(i, len(ix), float(len(ix) * r * r),
-                            (float(cx.mean()), float(cy.mean())),
-                            (float(x0), float(y0), float(x1), float(y1))))
+                            (float(cx.mean()), float(cy.mean())), box(ix, iy),
+                            len(parts), parts))
     return tuple(out), labels
 
 
@@ -866,7 +920,8 @@ def describe(inp: DescribeInput, course: Course | None = None,
     st = cmap.state()
     cell_a = g.resolution_m ** 2
     counts = cmap.counts()
-    obstacles, labels = find_obstacles(st, g, params.min_obstacle_cells)
+    obstacles, labels = find_obstacles(st, g, params.min_obstacle_cells,
+                                       params.merge_gap_m)
     passages, _ = find_passages(st, g, params)
     odom = inp.odom
     notes = list(notes)
@@ -899,7 +954,8 @@ def describe(inp: DescribeInput, course: Course | None = None,
         tm = inp.true_pose_map
         if tm is not None and tm.geometry == g:
             # drift-free: the true-pose map lives in the course frame already
-            _, tl = find_obstacles(tm.state(), g, params.min_obstacle_cells)
+            _, tl = find_obstacles(tm.state(), g, params.min_obstacle_cells,
+                                  params.merge_gap_m)
             ct = compare_with_course(tm, course, tl, np.zeros((0, 4)), np.zeros((0, 4)),
                                      params, truth if _is_identity(tf) else None)
             comparison = dataclasses.replace(comparison, drift_free={
@@ -963,15 +1019,23 @@ def page_blocks(desc: Description, figures: dict[str, str]) -> list[tuple]:
     b.append(("table", ["quantity", "value"], rows))
     p = desc.params
     b.append(("h", 2, "Obstacles found"))
-    b.append(("p", f"{len(desc.obstacles)} obstacles: 8-connected components of occupied "
-                   f"cells with at least {p.min_obstacle_cells} cells."))
+    n_frag = sum(o.fragments for o in desc.obstacles)
+    what = (f"{n_frag} touched fragments (8-connected components of occupied cells with at "
+            f"least {p.min_obstacle_cells} cells); fragments closer than {p.merge_gap_m:g} m "
+            f"to each other are one obstacle (the robot cannot pass between them)"
+            if p.merge_gap_m > 0 else
+            f"8-connected components of occupied cells with at least "
+            f"{p.min_obstacle_cells} cells")
+    b.append(("p", f"{len(desc.obstacles)} obstacles: {what}."))
     if "overview" in figures:
-        b.append(("img", "Obstacles (extent boxes; red = no true geometry near), narrow "
+        b.append(("img", "Obstacles (their fragments' extent boxes, dashed: the obstacle "
+                         "they make up; red = no true geometry near), narrow "
                          "passages (narrowest points), frontiers and the shortest path.",
                   "overview"))
     if desc.obstacles:
-        b.append(("table", ["id", "cells", "area m²", "centroid (x, y)", "bbox x0, y0, x1, y1"],
-                  [[str(o.id), str(o.cells), f"{o.area_m2:.4f}",
+        b.append(("table", ["id", "fragments", "cells", "area m²", "centroid (x, y)",
+                            "bbox x0, y0, x1, y1"],
+                  [[str(o.id), str(o.fragments), str(o.cells), f"{o.area_m2:.4f}",
                     f"({o.centroid_m[0]:.2f}, {o.centroid_m[1]:.2f})",
                     ", ".join(f"{v:.2f}" for v in o.bbox_m)] for o in desc.obstacles]))
     b.append(("h", 2, "Narrow passages"))

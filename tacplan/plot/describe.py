@@ -117,19 +117,23 @@ def draw_learned_map(cmap: ContactMap, desc: Description, path: str | Path,
 
 def draw_overview(cmap: ContactMap, desc: Description, path: str | Path,
                   course=None) -> None:
-    """Obstacles (boxes, ids), narrow passages (widths), frontiers, the shortest path."""
+    """Obstacles (their fragments' boxes, dashed: the obstacle they make up; ids), narrow
+    passages (widths), frontiers, the shortest path."""
     fig, ax = plt.subplots(figsize=(9, 7))
     ax.imshow(cmap.state() + 1, origin="lower", extent=_extent(cmap),
               cmap=ListedColormap(["#bdbdbd", "#ffffff", "#111111"]), vmin=0, vmax=2,
               interpolation="nearest")
     _course_lines(ax, course, desc, color="#1f77b4", lw=0.6, alpha=0.4)
     for o in desc.obstacles:
+        false = desc.comparison is not None and o.id in desc.comparison.false_obstacles
+        for x0, y0, x1, y1 in o.parts_m or (o.bbox_m,):  # each touched fragment's extent
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False,
+                                   ec="#d62728" if false else "#9467bd",
+                                   lw=1.4 if false else 0.8))
         x0, y0, x1, y1 = o.bbox_m
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="#9467bd",
-                               lw=0.8))
-        if desc.comparison is not None and o.id in desc.comparison.false_obstacles:
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="#d62728",
-                                   lw=1.4))
+        if o.fragments > 1:  # the obstacle they make up
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="#9467bd",
+                                   lw=0.6, ls="--", alpha=0.7))
         ax.text(x1, y1, str(o.id), fontsize=6, color="#9467bd")
     for p in desc.passages:
         ax.plot(p.x_m, p.y_m, "D", ms=5, color="#d62728" if p.tight else "#ff7f0e")
@@ -147,7 +151,8 @@ def draw_overview(cmap: ContactMap, desc: Description, path: str | Path,
         ax.plot(desc.route[:, 1], desc.route[:, 2], ":", color="#1f77b4", lw=0.8,
                 label="route")
     ax.plot([], [], "D", color="#ff7f0e", label="narrow passage (narrowest point)")
-    ax.plot([], [], "s", mfc="none", color="#9467bd", label="obstacle extent")
+    ax.plot([], [], "s", mfc="none", color="#9467bd", label="touched fragment")
+    ax.plot([], [], "--", color="#9467bd", lw=0.6, label="obstacle (its fragments)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     ax.set_title(desc.found(), fontsize=9)
     _crop(ax, cmap, desc, course)

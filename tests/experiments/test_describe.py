@@ -93,6 +93,61 @@ def test_obstacles_are_the_8_connected_components(seed, density, min_cells):
                                           -1.0 + (ix.max() + 1) * R, 2.0 + (iy.max() + 1) * R))
 
 
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.02, 0.2), st.integers(1, 3),
+       st.floats(0.0, 0.4))
+def test_obstacles_are_fragments_grouped_by_single_linkage(seed, density, min_cells, gap):
+    rng = np.random.default_rng(seed)
+    state = np.where(rng.random((19, 21)) < density, OCCUPIED, FREE).astype(np.int8)
+    g = GridGeometry(R, -1.0, 2.0, 21, 19)
+    frags = [c for c in _bfs_components(state == OCCUPIED) if len(c) >= min_cells]
+    # the oracle: union-find over every pair of fragments, brute force over their cells
+    parent = list(range(len(frags)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    pts = [np.array([((x + 0.5) * R, (y + 0.5) * R) for y, x in c]) for c in frags]
+    for i in range(len(frags)):
+        for j in range(i + 1, len(frags)):
+            d = np.hypot(*(pts[i][:, None, :] - pts[j][None, :, :]).transpose(2, 0, 1))
+            if d.min() <= gap * (1 + 1e-9):
+                parent[root(i)] = root(j)
+    want: dict[int, set] = {}
+    for i, c in enumerate(frags):
+        want.setdefault(root(i), set()).update(c)
+    obs, labels = find_obstacles(state, g, min_cells, gap)
+    got = {frozenset(zip(*np.nonzero(labels == o.id), strict=True)) for o in obs}
+    assert got == {frozenset(c) for c in want.values()}
+    assert sorted(o.id for o in obs) == list(range(1, len(obs) + 1))
+    assert sum(o.fragments for o in obs) == len(frags)
+    for o in obs:
+        assert len(o.parts_m) == o.fragments
+        boxes = np.array(o.parts_m)  # the obstacle's box is the union of its fragments'
+        assert o.bbox_m == pytest.approx((boxes[:, 0].min(), boxes[:, 1].min(),
+                                          boxes[:, 2].max(), boxes[:, 3].max()))
+        assert o.cells == int(np.count_nonzero(labels == o.id))
+
+
+def test_a_wall_touched_in_pieces_is_one_obstacle():
+    s = np.full((30, 60), FREE, dtype=np.int8)
+    for x0 in range(2, 50, 5):  # a wall at row 5 touched 3 cells in every 5 (gaps 0.1 m)
+        s[5, x0:x0 + 3] = OCCUPIED
+    s[20, 10:40] = OCCUPIED  # another wall 0.75 m away
+    s[10, 55:57] = OCCUPIED  # a post 0.3 m beyond the first wall's end: more than the gap
+    g = GridGeometry(R, 0.0, 0.0, 60, 30)
+    obs, _ = find_obstacles(s, g, 2, 0.28)
+    assert sorted(o.fragments for o in obs) == [1, 1, 10]
+    wall = next(o for o in obs if o.fragments == 10)
+    assert wall.bbox_m == pytest.approx((0.1, 0.25, 2.5, 0.3))
+    apart, _ = find_obstacles(s, g, 2, 0.0)  # no merging: each fragment is one
+    assert len(apart) == 12 and all(o.fragments == 1 for o in apart)
+    with pytest.raises(InputError, match="merge_gap_m"):
+        DescribeParams(merge_gap_m=-0.1)
+
+
 # ----------------------------------------------------------------------------- passages
 def _corridor(k: int, n: int = 40, axis: int = 0) -> np.ndarray:
     """Occupied rows 2 and 2 + k, free between them; unknown outside."""
