@@ -333,6 +333,18 @@ def test_explore_runs_on_eleven_to_the_egress_through_the_hardware_path(corridor
     saved = json.loads(stem.with_suffix(".json").read_text())
     assert saved["summary"] == summary and saved["run"]["task"] == "explore"
     assert Path(summary["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the operator's report of what the robot found, from the robot's log: the course file
+    # is the plan to compare with (no true pose: the map is taken as in the course frame)
+    assert main(["describe", summary["log"], "--out", str(tmp_path / "desc"), "--course",
+                 str(course), "--json"]) == 0
+    desc = json.loads(capsys.readouterr().out)
+    assert desc["egress_reached"] is True and desc["shortest_path"]["target"] == "egress"
+    assert desc["route"]["length_m"] == pytest.approx(summary["distance_m"], rel=0.02)
+    cmp = desc["comparison"]
+    assert cmp["course"] == "sil-corridor" and cmp["agreement"] >= 0.9, cmp
+    assert cmp["drift_free"] is None  # nothing to rebuild it from on a robot
+    for name in ("describe.md", "overview.png", "map.yaml"):
+        assert (tmp_path / "desc" / name).stat().st_size > 0
 
 
 def test_explore_metrics_on_a_robot_come_from_the_odometry_and_the_learned_map():
