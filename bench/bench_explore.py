@@ -3,9 +3,10 @@
 For each unknown-space course (room-clutter, maze-deadend, dogleg-rubble) run the explore
 trial (``layered-dstar``, indoor lighting, the course's time limit) for seeds 0 … N−1 and
 tabulate the end reasons (egress / body_collision / stuck / time_limit / left_course) and,
-per course: successes/N, median time to egress, median ratio of the path taken to the
-shortest egress path on the true map, median explored area (touch-confirmed free) and median
-contacts per metre. The issue's target is ≥ 80 % of 20 seeds on each course.
+per course: successes/N with its Wilson 95 % interval, median time to egress, median ratio
+of the path taken to the shortest egress path on the true map, median explored area
+(touch-confirmed free) and median contacts per metre. The issue's target is ≥ 80 % of 20
+seeds on each course.
 
 Run: ``.venv/bin/python bench/bench_explore.py [--seeds 20] [--course NAME ...]
 [--[no-]guard] [--[no-]pivot] [--[no-]recovery] [--[no-]commit] [--[no-]lean]
@@ -42,6 +43,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from itertools import repeat
 from pathlib import Path
+
+from scipy.stats import binomtest
 
 from tacplan.atomic import atomic_open
 from tacplan.config import Config, load_config
@@ -259,14 +262,16 @@ def main(argv: list[str] | None = None) -> int:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
     print()
-    print(f"{'course':<14} {'success':>8} {'ends':<44} {'t_egress':>8} {'ratio':>6} "
-          f"{'area m2':>7} {'cont/m':>6}")
+    print(f"{'course':<14} {'success':>8} {'95% CI':>8} {'ends':<44} {'t_egress':>8} "
+          f"{'ratio':>6} {'area m2':>7} {'cont/m':>6}")
     for course in args.course:
         rs = [r for r in rows if r["course"] == course]
         ok = [r for r in rs if r["success"]]
         ends = Counter(r["end"] for r in rs)
         ends_s = " ".join(f"{k}={v}" for k, v in sorted(ends.items()))
-        print(f"{course:<14} {len(ok):>3}/{len(rs):<4} {ends_s:<44} "
+        ci = binomtest(len(ok), len(rs)).proportion_ci(0.95, method="wilson") if rs else None
+        ci_s = f"{100 * ci.low:.0f}-{100 * ci.high:.0f}%" if ci is not None else "n/a"
+        print(f"{course:<14} {len(ok):>3}/{len(rs):<4} {ci_s:>8} {ends_s:<44} "
               f"{_fmt(_med([r['time_to_egress_s'] for r in ok]), '.1f'):>8} "
               f"{_fmt(_med([r['path_ratio'] for r in ok])):>6} "
               f"{_fmt(_med([r['explored_area_m2'] for r in rs])):>7} "
