@@ -35,14 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _describe(args: argparse.Namespace) -> int:
-    from tacplan.experiments.describe import (
-        describe,
-        load_input,
-        page_blocks,
-        render_html,
-        render_markdown,
-        resolve_course,
-    )
+    from tacplan.experiments.describe import describe, load_input, resolve_course
+    from tacplan.experiments.describe_page import page_blocks, render_html, render_markdown
     from tacplan.maps.contact_map import save_map
     from tacplan.maps.ros_map import save_ros_map
     from tacplan.plot import describe as figs
