@@ -70,11 +70,13 @@ def _held_side(j: float, cmd: TentacleCommand, p: JamParams) -> int:
     return int(math.copysign(1, d)) if beyond or off else 0
 
 
-def _naive_jam(readings, p: JamParams) -> list[bool]:
+def _naive_jam(readings, p: JamParams, ties: list[bool] | None = None) -> list[bool]:
     """The watch's rule recomputed from scratch at every reading (the oracle): the readings
     since the last non-qualifying command, those within ``window_s`` of the newest; with
     ``outside_rad``, also the run of readings held on the newest one's side, back from
-    it."""
+    it. ``ties`` (when given) gets, per reading, whether the window's mean lies within
+    1e-9 rad of the off-centre threshold: there the watch's running sum and this recount
+    round differently, and either verdict is right."""
     out, since, kept = [], None, []
     for i, (t, j, cmd) in enumerate(readings):
         outside = False
@@ -88,11 +90,16 @@ def _naive_jam(readings, p: JamParams) -> list[bool]:
         amp = abs(cmd.amplitude_rad)
         if not (cmd.mode is SweepMode.SWEEP and amp >= p.min_amplitude_rad):
             out.append(outside)
+            if ties is not None:
+                ties.append(False)
             since, kept = None, []
             continue
         since = t if since is None else since
         kept = [(tk, jk) for tk, jk in [*kept, (t, j)] if t - tk <= p.window_s]
         js = [jk for _, jk in kept]
+        if ties is not None:
+            ties.append(not outside and abs(abs(sum(js) / len(js) - cmd.centre_rad) -
+                                            p.off_frac * amp) < 1e-9)
         out.append(outside or (t - since >= p.window_s and
                                max(js) - min(js) < p.span_frac * 2 * amp and
                                abs(sum(js) / len(js) - cmd.centre_rad) > p.off_frac * amp))
@@ -109,6 +116,8 @@ def _naive_jam(readings, p: JamParams) -> list[bool]:
          outside=None)  # old min
 @example(segments=[("wide", 1.5, 1.7, 0.0), ("wide", 2.0, 0.85, 0.0)], seed=0,
          outside=None)  # old max
+@example(segments=[("wide", 1.0, 1.0, 0.0), ("left", 1.0, 0.9, 0.0)], seed=0,
+         outside=None)  # the mean exactly on the off-centre threshold (0.9 - 0.5 = 0.4)
 def test_the_sliding_window_matches_a_recount(segments, seed, outside):
     """The watch's incremental span and mean give the verdicts of recounting the window at
     every reading: segments of one command each, the joint held near an angle with some
@@ -125,7 +134,11 @@ def test_the_sliding_window_matches_a_recount(segments, seed, outside):
             readings.append((t, held + scatter * rng.standard_normal(), cmds[c]))
     p = JamParams(outside_rad=outside)
     w = JamWatch(p)
-    assert [w.update(*r) for r in readings] == _naive_jam(readings, p)
+    got = [w.update(*r) for r in readings]
+    ties: list[bool] = []
+    want = _naive_jam(readings, p, ties)
+    assert [g for g, tie in zip(got, ties, strict=True) if not tie] == \
+        [x for x, tie in zip(want, ties, strict=True) if not tie]
 
 
 def test_an_arm_held_beyond_every_sweep_is_jammed_with_outside_rad():
