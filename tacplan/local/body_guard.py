@@ -42,7 +42,8 @@ OCCUPIED cell, the nearest candidate blocked only by unconfirmed ground the arm 
 (the *probe*) is what the tentacle is aimed at (``GuardResult.sense``), and once the same
 probe has been wanted for ``sense_wait_s`` it is taken as the wanted motion would be: the
 wait for unconfirmed ground applied to the way round, not only to the way that is blocked.
-When no candidate moves the body at all, the guard backs off straight at ``backoff_v_mps``
+A candidate that does not move the body (ω = 0 and |v| below ``STILL_V_MPS``) is never
+one. When no candidate moves the body at all, the guard backs off straight at ``backoff_v_mps``
 for ``backoff_s`` (the ground behind is the trail the body came along; checked the same
 way), else stops. :class:`GuardResult` tells the stack where the unconfirmed cells were, so
 the tentacle can be pointed at them (active sensing).
@@ -370,7 +371,18 @@ class BodyGuard:
 
         return [(v, w) for _, v, w in sorted(
             (cost(v, w), v, w) for v in vs for w in ws
-            if (v, w) != (v_mps, omega_radps) and (v, w) != (0.0, 0.0))]
+            if (v, w) != (v_mps, omega_radps) and not self._still(v, w))]
+
+    #: A command slower than this (m/s) and not turning is standing still: never a substitute.
+    STILL_V_MPS = 1e-9
+
+    @classmethod
+    def _still(cls, v_mps: float, omega_radps: float) -> bool:
+        """Whether ``(v, ω)`` does not move the body. A policy's turn in place can carry a
+        forward speed of a few 1e-17 m/s (``1 − |e|/e₀`` rounded at ``|e| = e₀``); its
+        ``(v, 0)`` candidate is then a stop that passed for a motion, and the body stood
+        still with safe turns on offer (room-clutter seed 89: 10 s, ``stuck``)."""
+        return omega_radps == 0.0 and abs(v_mps) < cls.STILL_V_MPS
 
     def filter(self, t_s: float, pose: Pose2, v0_mps: float, w0_radps: float,
                v_mps: float, omega_radps: float, substitute: bool = True) -> GuardResult:

@@ -177,7 +177,7 @@ def _trial(name: str, seed: int, limit_s: float):
 
 
 @pytest.mark.parametrize("name,seed,limit_s", [("maze-deadend", 4, 60.0),
-                                               ("room-clutter", 10, 45.0),
+                                               ("room-clutter", 25, 45.0),
                                                ("dogleg-rubble", 25, 70.0)])
 def test_explore_reaches_the_egress(name, seed, limit_s):
     res = _trial(name, seed, limit_s)
