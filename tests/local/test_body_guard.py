@@ -494,29 +494,29 @@ def test_a_held_arm_restarts_the_wait_for_unconfirmed_ground():
     assert got == [True, True, True, False]
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2 ** 31 - 1), st.floats(-1.2, 1.2), st.floats(-math.pi, math.pi))
-def test_a_turn_in_place_with_a_rounding_speed_is_never_stopped_by_a_still_substitute(
-        seed, w, yaw):
+@pytest.mark.parametrize("w", [1.2, -1.2])
+def test_a_turn_in_place_with_a_rounding_speed_is_never_stopped_by_a_still_substitute(w):
     """A policy's turn in place can carry v = 6.7e-17 m/s (1 - |e|/e0 rounded); its (v, 0)
-    candidate is a stop, and the guard took it with safe motions on offer (room-clutter
-    seed 89 stood 10 s). The guard stops only when no candidate that moves is safe."""
+    candidate was a stop that passed for a motion, and the guard took it with safe motions
+    on offer (room-clutter seed 89 stood 10 s). Here the wanted turn swings a rear corner
+    over unknown ground the arm cannot reach (the blind-cell bound refuses it) and driving
+    ahead is clear: the guard moves the body."""
     v = 6.661338147750939e-17
-    assert all(not (abs(cv) < 1e-9 and cw == 0.0) for cv, cw in
-               BodyGuard.candidates(_guard(GuardParams(turn_radps=0.6)), v, w))
-    rng = np.random.default_rng(seed)
-    guard = _guard(GuardParams(blind_cells=6, reverse_blind_cells=3, turn_radps=0.6,
+    # one blind cell allowed: every turn to the wanted side is refused, and so is the
+    # slow turn the other way (its rear corner, 2 cells), not the creep straight ahead
+    guard = _guard(GuardParams(blind_cells=1, reverse_blind_cells=3, turn_radps=0.6,
                                probe_wait=True))
+    assert not any(cw == 0.0 and abs(cv) < BodyGuard.STILL_V_MPS
+                   for cv, cw in guard.candidates(v, w))
     _free_all(guard)
-    world = guard.world
-    ix, iy = rng.integers(50, 110, 2)  # unconfirmed ground somewhere near
-    world.occupancy.logodds[iy:iy + rng.integers(4, 30), ix:ix + rng.integers(4, 30)] = 0.0
-    n = int(rng.integers(0, 30))
-    xs, ys = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)
-    world.add_contact_points(0.0, xs, ys)
-    world.add_contact_points(0.0, xs, ys)
-    pose = Pose2(0.0, 0.0, yaw)
+    g = guard.world.geometry
+    ix, iy = np.meshgrid(np.arange(g.nx), np.arange(g.ny))
+    cx, cy = g.cell_centre(ix, iy)
+    # behind the body on the side the wanted turn swings its rear corner to
+    guard.world.occupancy.logodds[(cx < 0.0) & (np.sign(w) * cy < -0.1)] = 0.0
+    pose = Pose2(0.0, 0.0, 0.0)
+    assert not guard.safe(guard.check(pose, v, w), v)  # the wanted turn is refused
+    assert guard.safe(guard.check(pose, 0.1, 0.0), 0.1)  # creeping ahead is clear
     res = guard.filter(0.0, pose, 0.0, 0.0, v, w)
-    if res.changed and not res.backoff and abs(res.v_mps) < 1e-9 and res.omega_radps == 0.0:
-        for cv, cw in guard.candidates(v, w):
-            assert not guard.safe(guard.check(pose, cv, cw), cv), (cv, cw)
+    assert res.changed and not res.backoff
+    assert res.omega_radps != 0.0 or res.v_mps >= BodyGuard.STILL_V_MPS, res
