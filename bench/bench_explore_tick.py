@@ -21,7 +21,9 @@ on a robot: the map snapshot and the submit), the same goals asserted; and
 ``BodyGuard.sweep`` (touched and unconfirmed cells only) against the
 dense formulation it replaced (every cell of the window against every pose) on the same
 recorded calls (every ``--every-sweep``-th, with the log-odds of its time), both asserted to
-give the same check.
+give the same check; and ``BodyGuard.turn_room`` (one window for the search) against a full
+swept check per shift and turn (``shared=False``, as it was before 2026-12-21) on every call
+of the trial, with the log-odds of its time, the same answer asserted.
 
 Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (10–20 s
 per trial alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
@@ -104,6 +106,14 @@ def main() -> int:
     args = ap.parse_args()
 
     room = _Timer(BodyGuard, "turn_room")
+    rooms_seen: list[tuple] = []  # (guard, pose, args, log-odds) of every room search
+    timed_room = BodyGuard.turn_room
+
+    def record_room(guard, pose, *a, **k):
+        rooms_seen.append((guard, pose, a, k, guard.world.occupancy.logodds.copy()))
+        return timed_room(guard, pose, *a, **k)
+
+    BodyGuard.turn_room = record_room  # outside the timer: the copy is not timed
     mid = _Timer(MidArmLocator, "add")
     between = _Timer(Stack, "plan_between_ticks")
     choose = _Timer(ex.FrontierGoals, "_choose")
@@ -215,6 +225,31 @@ def main() -> int:
         print(f"  touched and unconfirmed cells  {_q(f)} ms")
         print(f"  every cell (before)            {_q(d)} ms")
         print(f"  ratio dense / sparse           median {np.median(d / f):.2f}")
+
+    if rooms_seen:
+        shared, single = [], []
+        for guard, pose, a, k, lo in rooms_seen:
+            occ = guard.world.occupancy
+            now = occ.logodds.copy()
+            occ.logodds[...] = lo
+            try:
+                assert guard.turn_room(pose, *a, **k) == \
+                    guard.turn_room(pose, *a, **k, shared=False)
+                for flag, out in ((True, shared), (False, single)):
+                    best = math.inf
+                    for _ in range(args.reps):
+                        t1 = time.perf_counter_ns()
+                        guard.turn_room(pose, *a, **k, shared=flag)
+                        best = min(best, time.perf_counter_ns() - t1)
+                    out.append(best)
+            finally:
+                occ.logodds[...] = now
+        sh, si = np.array(shared), np.array(single)
+        print(f"room-to-turn search on its {len(sh)} calls (fastest of {args.reps}; the same "
+              f"answer asserted):")
+        print(f"  one window, touched cells near each turn  {_q(sh)} ms")
+        print(f"  a full swept check per candidate (before) {_q(si)} ms")
+        print(f"  ratio before / now                        median {np.median(si / sh):.2f}")
 
     goals = last["goals"]
     plain, ahead = [], []

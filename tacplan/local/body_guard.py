@@ -291,7 +291,7 @@ class BodyGuard:
     TURN_ROOM_STEP_RAD = math.radians(5.0)
 
     def turn_room(self, pose: Pose2, turn_rad: float, max_m: float = 0.3,
-                  step_m: float = 0.03, overshoot_rad: float = 0.25
+                  step_m: float = 0.03, overshoot_rad: float = 0.25, shared: bool = True
                   ) -> tuple[float, float] | None:
         """Where along its axis the body has room to turn in place by ``turn_rad``: the
         shift ``d`` (m, + forward) of least ``|d|`` ≤ ``max_m`` (multiples of ``step_m``,
@@ -302,18 +302,48 @@ class BodyGuard:
         ignores the rays' free distance: it goes only over ground known to be free); None
         when there is none. ``d = 0`` (no shift) is tried first. Poses every 1 cm and 5°
         (``TURN_ROOM_STEP_*``); as in :meth:`check`, cells inside the grown box where the
-        body stands now do not count."""
+        body stands now do not count. The search takes one window for all its poses and
+        tallies a turn over the touched cells near it only; ``shared=False`` gives each
+        shift and turn a full :meth:`sweep` of its own instead (the same answer, slower:
+        the reference for tests and ``bench/bench_explore_tick.py``)."""
         short = math.remainder(turn_rad, 2 * math.pi) + 0.0  # no -0.0
         turns = [short, short - math.copysign(2 * math.pi, short)] if short else [0.0]
         c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         n = math.floor(max_m / step_m + 1e-9)
+        # one window for the whole search (every pose lies within n·step of the body), its
+        # cells that can count picked once: each candidate then costs only its tally
+        cells = hits = ()
+        if shared:
+            ends = np.array([-n * step_m, n * step_m])
+            cx, cy, lo, touched = self._window(pose, pose.x_m + ends * c0,
+                                               pose.y_m + ends * s0)
+            rows, cols = np.nonzero(touched | (lo >= self.world.occupancy.l_free))
+            cells = cx[cols], cy[rows], lo[rows, cols], touched[rows, cols]
+            trows, tcols = np.nonzero(touched)  # a turn's verdict needs only touched cells
+            hits = cx[tcols], cy[trows], lo[trows, tcols], np.ones(trows.size, dtype=bool)
+
+        def swept(px: np.ndarray, py: np.ndarray, pth: np.ndarray, cs) -> SweptCheck:
+            if not shared:
+                return self.sweep(pose, px, py, pth)
+            self.checks += 1
+            if cs[0].size == 0:
+                return SweptCheck(0, 0, np.empty((0, 2)))
+            return self._tally(pose, px, py, pth, *cs)
+
+        def near(x: float, y: float):
+            """The touched cells a box centred at ``(x, y)`` can cover, whatever its yaw."""
+            if not shared:
+                return ()
+            keep = np.hypot(hits[0] - x, hits[1] - y) <= self.radius_m + 1e-9
+            return tuple(col[keep] for col in hits)
+
         for k in range(n + 1):
             for d in ((0.0,) if k == 0 else (-k * step_m, k * step_m)):
                 m = max(1, math.ceil(abs(d) / self.TURN_ROOM_STEP_M))
                 f = np.linspace(0.0, d, m + 1)[1:] if d else np.zeros(1)
                 sx, sy = pose.x_m + f * c0, pose.y_m + f * s0
                 if d:
-                    shift = self.sweep(pose, sx, sy, np.full_like(f, pose.yaw_rad))
+                    shift = swept(sx, sy, np.full_like(f, pose.yaw_rad), cells)
                     if shift.occupied or (d < 0 and not self.reverse_ok(shift)) or (
                             d > 0 and (shift.unknown or shift.blind)):
                         continue
@@ -322,8 +352,8 @@ class BodyGuard:
                     th = pose.yaw_rad + np.linspace(0.0, a, max(2, math.ceil(
                         abs(a) / self.TURN_ROOM_STEP_RAD) + 1))
                     # the shift itself sweeps no touched cell: the turn's poses decide
-                    c = self.sweep(pose, np.full_like(th, sx[-1]), np.full_like(th, sy[-1]),
-                                   th)
+                    c = swept(np.full_like(th, sx[-1]), np.full_like(th, sy[-1]), th,
+                              near(sx[-1], sy[-1]))
                     if c.occupied == 0:
                         return d, math.copysign(1.0, turn)
         return None

@@ -389,6 +389,33 @@ def test_turn_room_is_the_least_shift_with_a_clear_turn_by_brute_force(yaw, turn
         assert got is not None and got[0] == pytest.approx(want[0]) and got[1] == want[1]
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
+       st.integers(0, 2 ** 32 - 1), st.sampled_from([None, 3]), st.sampled_from([0.0, 0.05]))
+def test_turn_room_on_one_window_matches_a_sweep_per_candidate(yaw, turn, seed, rev, grow):
+    """The search's shared window and touched-cells-only turn tallies give what a full
+    :meth:`BodyGuard.sweep` per shift and per turn gives, on random maps with unknown
+    ground, free ground and contacts around the body (and the grid's edge nearby)."""
+    rng = np.random.default_rng(seed)
+    guard = _guard(GuardParams(reverse_blind_cells=rev, grow_m=grow))
+    g = guard.world.geometry
+    x0, y0 = rng.uniform(-1.6, 1.6, 2)
+    jy, jx = np.mgrid[0:g.ny, 0:g.nx]
+    cx, cy = g.cell_centre(jx.ravel(), jy.ravel())
+    blob = np.zeros(g.size, dtype=bool)
+    for cxy, r in zip(rng.uniform(-0.6, 0.6, (6, 2)), rng.uniform(0.05, 0.4, 6), strict=True):
+        blob |= np.hypot(cx - x0 - cxy[0], cy - y0 - cxy[1]) <= r
+    guard.world.mark_free(np.flatnonzero(blob), -3.0)
+    pts = np.array([x0, y0]) + rng.uniform(-0.55, 0.55, (int(rng.integers(0, 25)), 2))
+    if len(pts):
+        for _ in range(2):
+            guard.world.add_contact_points(0.0, pts[:, 0], pts[:, 1])
+    pose = Pose2(float(x0), float(y0), yaw)
+    want = guard.turn_room(pose, turn, max_m=0.3, step_m=0.03, shared=False)
+    got = guard.turn_room(pose, turn, max_m=0.3, step_m=0.03)
+    assert got == want
+
+
 def test_a_nose_in_a_gap_backs_out_to_turn_and_only_over_known_ground():
     """Touched cells beside both front corners (the nose in a gap) block a turn in place
     either way; the room to turn is found by backing out — 0.15 m for cells 0.12 m ahead of
