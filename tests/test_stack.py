@@ -1,6 +1,7 @@
-"""The layered tick (tacplan/stack.py): fail closed, clamp, most conservative limit, the
-body-contact reflex, the off-tick plan worker (deterministic delay, previous path kept),
-switch hysteresis, replan triggers, algorithm names, and short closed-loop trials."""
+"""The layered tick (tacplan/stack.py and tacplan/global_layer.py): fail closed, clamp,
+most conservative limit, the body-contact reflex, the off-tick plan worker (deterministic
+delay, previous path kept), switch hysteresis, replan triggers, algorithm names, and short
+closed-loop trials."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import pytest
 from tacplan.config import DEFAULT
 from tacplan.errors import InputError
 from tacplan.experiments.trial import TrialSpecIn, run_trial
+from tacplan.global_layer import GlobalLayer, PlanWorker
 from tacplan.local.mpc_gate import GateResult
 from tacplan.local.protocol import Decision
 from tacplan.maps.polyline import Polyline
@@ -23,7 +25,7 @@ from tacplan.maps.world import WorldModel
 from tacplan.sim.course import load_course
 from tacplan.sim.robot import SimParams, SimRobot
 from tacplan.sim.route import PurePursuit
-from tacplan.stack import ALGORITHMS, GlobalLayer, PlanWorker, Stack, algorithm, clamp_command
+from tacplan.stack import ALGORITHMS, Stack, algorithm, clamp_command
 from tacplan.types import Command, Path, PlanResult, PlanStatus, Pose2, RobotState, SpeedLimit
 
 COURSE = load_course("figure8")

@@ -55,6 +55,7 @@ from tacplan.experiments.trial import (
     record_tick,
     trial_spec,
 )
+from tacplan.global_layer import GlobalLayer, PlanWorker
 from tacplan.live import LiveOptions
 from tacplan.local.body_guard import BodyGuard, GuardParams
 from tacplan.local.maneuver import ManeuverPlanner
@@ -79,7 +80,7 @@ from tacplan.planners.frontiers import (
 from tacplan.sim.course import Course, load_course
 from tacplan.sim.geometry import point_in_polygon
 from tacplan.sim.robot import SimParams, SimRobot
-from tacplan.stack import ALGORITHMS, GlobalLayer, PlanWorker, Stack, TickResult, algorithm
+from tacplan.stack import ALGORITHMS, Stack, TickResult, algorithm
 from tacplan.types import PlanStatus, wrap_angle
 
 log = logging.getLogger(__name__)
@@ -89,7 +90,7 @@ EXPLORE_POLICIES = tuple(k for k, a in ALGORITHMS.items() if a.planner is not No
 
 
 class FrontierGoals:
-    """A :class:`tacplan.stack.GoalSource` of frontier targets on the world's tactile map.
+    """A :class:`tacplan.global_layer.GoalSource` of frontier targets on the world's tactile map.
 
     The goal is (re)chosen when there is none, when the robot is within ``reach_m`` of it,
     every ``period_s``, after a failed plan, and when it has been held ``timeout_s`` without
@@ -538,7 +539,7 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
     """The layered stack of ``spec.policy`` with frontier goals, no route, and unknown cells
     costing :data:`UNKNOWN_COST` extra per metre; lethal cells inflated by
     ``spec.inflation_m`` (None: ``[layered] inflation_m``); the planner ``worker_mode`` is
-    ``deferred`` in the simulator, ``thread`` on a robot (:class:`~tacplan.stack.PlanWorker`;
+    ``deferred`` in the simulator, ``thread`` on a robot (:class:`~tacplan.global_layer.PlanWorker`;
     the frontier search then runs in a thread of its own too: ``FrontierGoals(background)``);
     the options of ``spec``:
 
