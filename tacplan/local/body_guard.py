@@ -319,6 +319,13 @@ class BodyGuard:
                                                pose.y_m + ends * s0)
             rows, cols = np.nonzero(touched | (lo >= self.world.occupancy.l_free))
             cells = cx[cols], cy[rows], lo[rows, cols], touched[rows, cols]
+            # their body-frame coordinates now: a shift along the axis moves the box along
+            # u only, so it can cover only the cells of its strip (and never counts those
+            # inside the box now)
+            dx, dy = cells[0] - pose.x_m, cells[1] - pose.y_m
+            u, w = dx * c0 + dy * s0, -dx * s0 + dy * c0
+            lateral = (np.abs(w) <= self.hw + 1e-9) & \
+                ~((np.abs(u) <= self.hl) & (np.abs(w) <= self.hw))
             trows, tcols = np.nonzero(touched)  # a turn's verdict needs only touched cells
             hits = cx[tcols], cy[trows], lo[trows, tcols], np.ones(trows.size, dtype=bool)
 
@@ -329,6 +336,14 @@ class BodyGuard:
             if cs[0].size == 0:
                 return SweptCheck(0, 0, np.empty((0, 2)))
             return self._tally(pose, px, py, pth, *cs)
+
+        def strip(d: float):
+            """The cells that can count for a straight shift by ``d`` along the axis."""
+            if not shared:
+                return ()
+            keep = lateral & (u >= min(d, 0.0) - self.hl - 1e-9) & \
+                (u <= max(d, 0.0) + self.hl + 1e-9)
+            return tuple(col[keep] for col in cells)
 
         def near(x: float, y: float):
             """The touched cells a box centred at ``(x, y)`` can cover, whatever its yaw."""
@@ -343,7 +358,7 @@ class BodyGuard:
                 f = np.linspace(0.0, d, m + 1)[1:] if d else np.zeros(1)
                 sx, sy = pose.x_m + f * c0, pose.y_m + f * s0
                 if d:
-                    shift = swept(sx, sy, np.full_like(f, pose.yaw_rad), cells)
+                    shift = swept(sx, sy, np.full_like(f, pose.yaw_rad), strip(d))
                     if shift.occupied or (d < 0 and not self.reverse_ok(shift)) or (
                             d > 0 and (shift.unknown or shift.blind)):
                         continue
