@@ -39,6 +39,7 @@ import numpy as np
 
 from tacplan.config import DEFAULT
 from tacplan.experiments import explore as ex
+from tacplan.experiments.frontier_goals import FrontierGoals
 from tacplan.local.body_guard import BodyGuard, SweptCheck
 from tacplan.maps.mid_arm import MidArmLocator
 from tacplan.stack import Stack
@@ -116,7 +117,7 @@ def main() -> int:
     BodyGuard.turn_room = record_room  # outside the timer: the copy is not timed
     mid = _Timer(MidArmLocator, "add")
     between = _Timer(Stack, "plan_between_ticks")
-    choose = _Timer(ex.FrontierGoals, "_choose")
+    choose = _Timer(FrontierGoals, "_choose")
     ticks, rooms, mids, betw, chooses = [], [], [], [], []
     sweeps: list[tuple] = []  # (guard, pose, px, py, pth, log-odds) of recorded checks
     orig_sweep = BodyGuard.sweep
@@ -260,15 +261,15 @@ def main() -> int:
                 goals.ahead_rad = rad
                 goals.heading_rad = heading
                 t1 = time.perf_counter_ns()
-                ex.FrontierGoals._choose(goals, x, y, t, field, keep=False)
+                FrontierGoals._choose(goals, x, y, t, field, keep=False)
                 best = min(best, time.perf_counter_ns() - t1)
             out.append(best)
     # the same choices with the search in the background (as on a robot): what the loop's
     # thread spends (the map snapshot and the submit) against the choice at once; the goal
     # each decides on asserted equal
     at_once, loop_share = [], []
-    twin = ex.FrontierGoals(goals.world, goals.params, ahead_rad=None)
-    bg = ex.FrontierGoals(goals.world, goals.params, ahead_rad=None, background=True)
+    twin = FrontierGoals(goals.world, goals.params, ahead_rad=None)
+    bg = FrontierGoals(goals.world, goals.params, ahead_rad=None, background=True)
     try:
         for x, y, t, field, heading in samples:
             best_now = best_bg = math.inf
@@ -276,9 +277,9 @@ def main() -> int:
                 for fg in (twin, bg):
                     fg._goal, fg._bans, fg.heading_rad = None, [], heading
                 t1 = time.perf_counter_ns()
-                ex.FrontierGoals._choose(twin, x, y, t, field, keep=False)
+                FrontierGoals._choose(twin, x, y, t, field, keep=False)
                 t2 = time.perf_counter_ns()
-                ex.FrontierGoals._choose(bg, x, y, t, field, keep=False)
+                FrontierGoals._choose(bg, x, y, t, field, keep=False)
                 t3 = time.perf_counter_ns()
                 best_now, best_bg = min(best_now, t2 - t1), min(best_bg, t3 - t2)
                 assert bg._job is not None and bg._job_ctx is not None

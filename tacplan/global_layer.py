@@ -4,7 +4,7 @@
 decides when a replan is due: the map changed on or near the path, or the path is older
 than its period. Its goals come from a :class:`GoalSource` — checkpoints ahead on the
 course route (:class:`RouteGoals`) or, exploring, the frontiers of the tactile map
-(:class:`tacplan.experiments.explore.FrontierGoals`). A still-valid path is replaced only
+(:class:`tacplan.experiments.frontier_goals.FrontierGoals`). A still-valid path is replaced only
 by one cheaper by ``switch_margin`` (no flip-flopping between equal-cost paths).
 
 Global planning never runs on the tick: requests go to a :class:`PlanWorker`. In the
@@ -93,7 +93,7 @@ class PlanWorker:
 class GoalSource(Protocol):
     """Where the global layer's goals come from (world frame, m): the route's checkpoints
     (:class:`RouteGoals`) or, with no route, frontiers of the tactile map
-    (:class:`tacplan.experiments.explore.FrontierGoals`)."""
+    (:class:`tacplan.experiments.frontier_goals.FrontierGoals`)."""
 
     def goal(self, x_m: float, y_m: float, s_route_m: float, t_s: float,
              field: CostField) -> tuple[float, float] | None:

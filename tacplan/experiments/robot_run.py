@@ -80,12 +80,12 @@ from tacplan.errors import InputError, TransportError
 from tacplan.experiments.explore import (
     ExploreMetrics,
     ExploreSpecIn,
-    FrontierGoals,
     GoalRecorder,
     build_explore_stack,
     explore_metrics,
     shortest_egress_m,
 )
+from tacplan.experiments.frontier_goals import FrontierGoals
 from tacplan.experiments.metrics import FATAL_FAULTS, TrialMetrics, metrics_from_log
 from tacplan.experiments.trial import (
     StuckDetector,

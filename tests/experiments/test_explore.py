@@ -15,11 +15,11 @@ from tacplan.errors import InputError
 from tacplan.experiments.explore import (
     EXPLORE_POLICIES,
     ExploreSpecIn,
-    FrontierGoals,
     build_explore_stack,
     run_explore,
     shortest_egress_m,
 )
+from tacplan.experiments.frontier_goals import FrontierGoals
 from tacplan.local.guidance import PathGuide
 from tacplan.maps.grid import GridGeometry
 from tacplan.maps.occupancy import FREE, OCCUPIED
