@@ -86,9 +86,10 @@ EXPLORE_POLICIES = tuple(k for k, a in ALGORITHMS.items() if a.planner is not No
 
 
 #: The explore task's frontier scoring: FrontierParams' defaults with the turn cost
-#: (0.3 m per radian of turn to face the target) and the outward factor (1 per metre from
-#: the entry) on (measurements: :func:`build_explore_stack`).
-EXPLORE_FRONTIERS = FrontierParams(turn_m_per_rad=0.3, outward_per_m=1.0)
+#: (0.3 m per radian of turn to face the target) and the outward factor (2 per metre from
+#: the entry; 1 until 2026-12-21: docs/explore.md, "The outward factor") on (measurements:
+#: :func:`build_explore_stack`).
+EXPLORE_FRONTIERS = FrontierParams(turn_m_per_rad=0.3, outward_per_m=2.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -314,7 +315,8 @@ def build_explore_stack(config: Config, world: WorldModel, spec: ExploreSpecIn,
     - ``ban_s`` (10 s; was 30 s): how long a goal that failed, timed out or led to a stall
       is out — after a stall beside a frontier it can come back before the robot has
       travelled to the far pockets and back;
-    - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 1/m);
+    - ``frontiers`` (:data:`EXPLORE_FRONTIERS`: turn cost 0.3 m/rad, outward factor 2/m,
+      was 1/m: room 35/40 against 30/40, half the time to egress);
     - ``turn_room`` (on): a turn in place the guards keep refusing first shifts straight
       to where it is clear (:meth:`Stack._turn_room`);
     - ``arm_release`` (on): a jammed arm freed by backing the body
