@@ -25,8 +25,9 @@ give the same check; and ``BodyGuard.turn_room`` (one window for the search) aga
 swept check per shift and turn (``shared=False``, as it was before 2026-12-21) on every call
 of the trial, with the log-odds of its time, the same answer asserted.
 
-Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N]`` (10–20 s
-per trial alone on the build machine). Wall-clock figures on a shared machine: compare ratios.
+Run: ``.venv/bin/python bench/bench_explore_tick.py [--course NAME] [--seed N] [--outward K]``
+(10–20 s per trial alone on the build machine). Wall-clock figures on a shared machine:
+compare ratios.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -88,6 +90,16 @@ def _same(a: SweptCheck, b: SweptCheck) -> bool:
         np.array_equal(a.unknown_xy, b.unknown_xy)
 
 
+def _fastest(reps: int, fn, *args, **kwargs) -> int:
+    """The least wall time (ns) of ``reps`` calls ``fn(*args, **kwargs)``."""
+    best = math.inf
+    for _ in range(reps):
+        t1 = time.perf_counter_ns()
+        fn(*args, **kwargs)
+        best = min(best, time.perf_counter_ns() - t1)
+    return int(best)
+
+
 def _q(a, ms: bool = True) -> str:
     a = np.asarray(a, dtype=np.float64) / (1e6 if ms else 1.0)
     if a.size == 0:
@@ -102,6 +114,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--every", type=int, default=5, help="time every N-th frontier choice")
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--outward", type=float, default=None, metavar="PER_M",
+                    help="frontier outward_per_m (default: the explore default; the room "
+                         "search figures of 2026-12-21 are with 1)")
     ap.add_argument("--every-sweep", type=int, default=50,
                     help="record every N-th swept check for the side-by-side")
     args = ap.parse_args()
@@ -163,10 +178,12 @@ def main() -> int:
         rooms.append(room.take())
         mids.append(mid.take())
 
+    frontiers = ex.EXPLORE_FRONTIERS if args.outward is None else replace(
+        ex.EXPLORE_FRONTIERS, outward_per_m=args.outward)
     t0 = time.perf_counter()
     try:
-        res = ex.run_explore(ex.ExploreSpecIn(course=args.course, seed=args.seed), DEFAULT,
-                             on_tick=on_tick)
+        res = ex.run_explore(ex.ExploreSpecIn(course=args.course, seed=args.seed,
+                                              frontiers=frontiers), DEFAULT, on_tick=on_tick)
     finally:
         ex.build_explore_stack = orig_build
         for t in (room, mid, between, choose):
@@ -208,16 +225,8 @@ def main() -> int:
                 a = guard.sweep(pose, px, py, pth)
                 b = _sweep_dense(guard, pose, px, py, pth)
                 assert _same(a, b), (a, b)
-                for dense_form, out in ((False, fast), (True, dense)):
-                    best = math.inf
-                    for _ in range(args.reps):
-                        t1 = time.perf_counter_ns()
-                        if dense_form:
-                            _sweep_dense(guard, pose, px, py, pth)
-                        else:
-                            guard.sweep(pose, px, py, pth)
-                        best = min(best, time.perf_counter_ns() - t1)
-                    out.append(best)
+                fast.append(_fastest(args.reps, guard.sweep, pose, px, py, pth))
+                dense.append(_fastest(args.reps, _sweep_dense, guard, pose, px, py, pth))
             finally:
                 occ.logodds[...] = now
         f, d = np.array(fast), np.array(dense)
@@ -236,13 +245,9 @@ def main() -> int:
             try:
                 assert guard.turn_room(pose, *a, **k) == \
                     guard.turn_room(pose, *a, **k, shared=False)
-                for flag, out in ((True, shared), (False, single)):
-                    best = math.inf
-                    for _ in range(args.reps):
-                        t1 = time.perf_counter_ns()
-                        guard.turn_room(pose, *a, **k, shared=flag)
-                        best = min(best, time.perf_counter_ns() - t1)
-                    out.append(best)
+                shared.append(_fastest(args.reps, guard.turn_room, pose, *a, **k))
+                single.append(_fastest(args.reps, guard.turn_room, pose, *a, **k,
+                                       shared=False))
             finally:
                 occ.logodds[...] = now
         sh, si = np.array(shared), np.array(single)
