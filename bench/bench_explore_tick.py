@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 
 import numpy as np
@@ -88,6 +89,18 @@ def _same(a: SweptCheck, b: SweptCheck) -> bool:
     return (a.occupied, a.unknown, a.blind) == (b.occupied, b.unknown, b.blind) and \
         math.isclose(a.occupied_side_m, b.occupied_side_m, abs_tol=1e-12) and \
         np.array_equal(a.unknown_xy, b.unknown_xy)
+
+
+@contextmanager
+def _map_at(guard: BodyGuard, logodds: np.ndarray):
+    """The guard's world with the occupancy log-odds of a recorded call, restored after."""
+    occ = guard.world.occupancy
+    now = occ.logodds.copy()
+    occ.logodds[...] = logodds
+    try:
+        yield
+    finally:
+        occ.logodds[...] = now
 
 
 def _fastest(reps: int, fn, *args, **kwargs) -> int:
@@ -218,17 +231,12 @@ def main() -> int:
     if sweeps:
         fast, dense = [], []
         for guard, pose, px, py, pth, lo in sweeps:
-            occ = guard.world.occupancy
-            now = occ.logodds.copy()
-            occ.logodds[...] = lo
-            try:
+            with _map_at(guard, lo):
                 a = guard.sweep(pose, px, py, pth)
                 b = _sweep_dense(guard, pose, px, py, pth)
                 assert _same(a, b), (a, b)
                 fast.append(_fastest(args.reps, guard.sweep, pose, px, py, pth))
                 dense.append(_fastest(args.reps, _sweep_dense, guard, pose, px, py, pth))
-            finally:
-                occ.logodds[...] = now
         f, d = np.array(fast), np.array(dense)
         print(f"swept check on {len(f)} recorded calls (fastest of {args.reps}; identical "
               f"results asserted):")
@@ -239,21 +247,16 @@ def main() -> int:
     if rooms_seen:
         shared, single = [], []
         for guard, pose, a, k, lo in rooms_seen:
-            occ = guard.world.occupancy
-            now = occ.logodds.copy()
-            occ.logodds[...] = lo
-            try:
+            with _map_at(guard, lo):
                 assert guard.turn_room(pose, *a, **k) == \
                     guard.turn_room(pose, *a, **k, shared=False)
                 shared.append(_fastest(args.reps, guard.turn_room, pose, *a, **k))
                 single.append(_fastest(args.reps, guard.turn_room, pose, *a, **k,
                                        shared=False))
-            finally:
-                occ.logodds[...] = now
         sh, si = np.array(shared), np.array(single)
         print(f"room-to-turn search on its {len(sh)} calls (fastest of {args.reps}; the same "
               f"answer asserted):")
-        print(f"  one window, touched cells near each turn  {_q(sh)} ms")
+        print(f"  one window, a lane per shift, near cells  {_q(sh)} ms")
         print(f"  a full swept check per candidate (before) {_q(si)} ms")
         print(f"  ratio before / now                        median {np.median(si / sh):.2f}")
 

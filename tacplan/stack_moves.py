@@ -8,7 +8,8 @@ the body when the policy's command alone would not do, each documented at its me
 - **room to turn** (:meth:`BodyMoves._turn_room`): a turn the guards keep refusing first
   drives the least straight shift from which it is clear;
 - the **arm release** (:meth:`BodyMoves._release_arm`): an arm caught ahead of its lateral
-  line (:mod:`tacplan.local.arm_jam`) is freed by backing the body as far as the map says.
+  line (:mod:`tacplan.local.arm_jam`, fed every tick by :meth:`BodyMoves._watch_jam`) is
+  freed by backing the body as far as the map says.
 
 Their state is set up by ``Stack.__init__``; the constants (speeds, distances, times) are
 class attributes, so a test or an experiment can read them on ``Stack``.

@@ -303,9 +303,11 @@ class BodyGuard:
         when there is none. ``d = 0`` (no shift) is tried first. Poses every 1 cm and 5°
         (``TURN_ROOM_STEP_*``); as in :meth:`check`, cells inside the grown box where the
         body stands now do not count. The search takes one window for all its poses and
-        tallies a turn over the touched cells near it only; ``shared=False`` gives each
-        shift and turn a full :meth:`sweep` of its own instead (the same answer, slower:
-        the reference for tests and ``bench/bench_explore_tick.py``)."""
+        tallies a shift over the cells of its lane only (within the box's half width of the
+        axis, outside the box now) and a turn over the touched cells within the box's half
+        diagonal of its centre; ``shared=False`` gives each shift and turn a full
+        :meth:`sweep` of its own instead (the same answer, slower: the reference for tests
+        and ``bench/bench_explore_tick.py``)."""
         short = math.remainder(turn_rad, 2 * math.pi) + 0.0  # no -0.0
         turns = [short, short - math.copysign(2 * math.pi, short)] if short else [0.0]
         c0, s0 = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
@@ -320,11 +322,11 @@ class BodyGuard:
             rows, cols = np.nonzero(touched | (lo >= self.world.occupancy.l_free))
             cells = cx[cols], cy[rows], lo[rows, cols], touched[rows, cols]
             # their body-frame coordinates now: a shift along the axis moves the box along
-            # u only, so it can cover only the cells of its strip (and never counts those
+            # u only, so it can cover only the cells of its lane (and never counts those
             # inside the box now)
             dx, dy = cells[0] - pose.x_m, cells[1] - pose.y_m
             u, w = dx * c0 + dy * s0, -dx * s0 + dy * c0
-            lateral = (np.abs(w) <= self.hw + 1e-9) & \
+            lane = (np.abs(w) <= self.hw + 1e-9) & \
                 ~((np.abs(u) <= self.hl) & (np.abs(w) <= self.hw))
             trows, tcols = np.nonzero(touched)  # a turn's verdict needs only touched cells
             hits = cx[tcols], cy[trows], lo[trows, tcols], np.ones(trows.size, dtype=bool)
@@ -337,11 +339,11 @@ class BodyGuard:
                 return SweptCheck(0, 0, np.empty((0, 2)))
             return self._tally(pose, px, py, pth, *cs)
 
-        def strip(d: float):
+        def lane_of(d: float):
             """The cells that can count for a straight shift by ``d`` along the axis."""
             if not shared:
                 return ()
-            keep = lateral & (u >= min(d, 0.0) - self.hl - 1e-9) & \
+            keep = lane & (u >= min(d, 0.0) - self.hl - 1e-9) & \
                 (u <= max(d, 0.0) + self.hl + 1e-9)
             return tuple(col[keep] for col in cells)
 
@@ -358,7 +360,7 @@ class BodyGuard:
                 f = np.linspace(0.0, d, m + 1)[1:] if d else np.zeros(1)
                 sx, sy = pose.x_m + f * c0, pose.y_m + f * s0
                 if d:
-                    shift = swept(sx, sy, np.full_like(f, pose.yaw_rad), strip(d))
+                    shift = swept(sx, sy, np.full_like(f, pose.yaw_rad), lane_of(d))
                     if shift.occupied or (d < 0 and not self.reverse_ok(shift)) or (
                             d > 0 and (shift.unknown or shift.blind)):
                         continue

@@ -393,9 +393,10 @@ def test_turn_room_is_the_least_shift_with_a_clear_turn_by_brute_force(yaw, turn
 @given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
        st.integers(0, 2 ** 32 - 1), st.sampled_from([None, 3]), st.sampled_from([0.0, 0.05]))
 def test_turn_room_on_one_window_matches_a_sweep_per_candidate(yaw, turn, seed, rev, grow):
-    """The search's shared window and touched-cells-only turn tallies give what a full
-    :meth:`BodyGuard.sweep` per shift and per turn gives, on random maps with unknown
-    ground, free ground and contacts around the body (and the grid's edge nearby)."""
+    """The search's shared window, its shift tallies over the lane's cells and its turn
+    tallies over the touched cells near the turn give what a full :meth:`BodyGuard.sweep`
+    per shift and per turn gives, on random maps with unknown ground, free ground and
+    contacts around the body (and the grid's edge nearby)."""
     rng = np.random.default_rng(seed)
     guard = _guard(GuardParams(reverse_blind_cells=rev, grow_m=grow))
     g = guard.world.geometry
