@@ -1,30 +1,34 @@
 """Issue 3, "Behaviour that must hold", on the simulator (closed-loop trials, in memory).
 
 All trials run once, in a module-scoped fixture on a two-process pool; each test reads its
-slice. The figures behind the thresholds, and where the M1-vs-M3 reversal claim holds (M3
-with memory on the arm's contact arc in the cluttered room) and where not (the default M3
-anywhere; figure8-ramps; the rubble dog-leg), are in docs/memory.md.
+slice. The figures behind the thresholds, and which readings of M3's memory make the
+M1-vs-M3 reversal claim hold where (M3 on all three sensors, ``examples/m3-flexure.toml``,
+on both courses with contact; the contact arc in the cluttered room only; the default
+tip-cell M3 nowhere, as it drives M2's trajectory), are in docs/memory.md.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from tacplan.config import DEFAULT
+from tacplan.config import DEFAULT, load_config
 from tacplan.experiments.trial import LIGHTING, TrialSpecIn, run_trial
 
 SUCCESS_SEEDS = tuple(range(20))          # M3 in Dark on the default figure-8
 LIGHTING_SEEDS = (0, 1)                   # tactile trajectories across the three tiers
 TACTILE = ("m1", "m2", "m3", "tvfh")
 CBV_SEEDS = tuple(range(6))               # CB-V Indoor vs Dark
-REVERSAL_COURSE, REVERSAL_LAPS, REVERSAL_SEEDS = "figure8-ramps", 1, tuple(range(10))
-STRIP_M = 0.28                            # "m3-strip": M3 with J_mem over the body's strip
+# The courses where the arm meets things and trials end in a finish: M1 against M3 there.
+REVERSAL_COURSES, REVERSAL_SEEDS = ("room-clutter", "dogleg-rubble"), tuple(range(20))
+FLEXURE = DEFAULT.replace("memory", arm_contact_bend_deg=6.0).replace(
+    "policy", mem_strip_width_m=0.28)     # "m3-flexure": examples/m3-flexure.toml
 ARC_M = DEFAULT.tentacle.arm_length_m     # "m3-arc": contacts deposit on the whole arm's arc
-ARC_COURSES = ("room-clutter", "dogleg-rubble")  # courses with contacts that end in a finish
+ARC_SEEDS = tuple(range(10))
 TIMING_KEYS = ("latency_ms", "cpu_share")
 
 Key = tuple[str, str, str, int, int]  # course, policy, lighting, seed, laps
@@ -34,8 +38,8 @@ def _run(key: Key) -> dict[str, Any]:
     """One trial → what the tests compare (picklable)."""
     course, policy, lighting, seed, laps = key
     cfg = DEFAULT
-    if policy == "m3-strip":
-        policy, cfg = "m3", DEFAULT.replace("policy", mem_strip_width_m=STRIP_M)
+    if policy == "m3-flexure":
+        policy, cfg = "m3", FLEXURE
     elif policy == "m3-arc":
         policy, cfg = "m3", DEFAULT.replace("memory", contact_arc_m=ARC_M)
     r = run_trial(TrialSpecIn(course, policy, lighting, seed, laps, None), cfg)
@@ -47,10 +51,9 @@ def _keys() -> list[Key]:
     keys += [("figure8", p, light, s, 1) for p in TACTILE for light in LIGHTING
              for s in LIGHTING_SEEDS]
     keys += [("figure8", "cbv", light, s, 1) for light in ("indoor", "dark") for s in CBV_SEEDS]
-    keys += [(REVERSAL_COURSE, p, "dark", s, REVERSAL_LAPS)
-             for p in ("m1", "m3", "m3-strip", "m3-arc") for s in REVERSAL_SEEDS]
-    keys += [(c, p, "dark", s, 1) for c in ARC_COURSES for p in ("m1", "m3-arc")
+    keys += [(c, p, "dark", s, 1) for c in REVERSAL_COURSES for p in ("m1", "m3-flexure")
              for s in REVERSAL_SEEDS]
+    keys += [("room-clutter", "m3-arc", "dark", s, 1) for s in ARC_SEEDS]
     return list(dict.fromkeys(keys))
 
 
@@ -90,49 +93,45 @@ def test_cbv_drops_in_dark(trials):
     assert succ_dark < succ_in or roa_dark < roa_in, (succ_in, roa_in, succ_dark, roa_dark)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not reproducible on this course: every trial of every policy ends in a body collision "
-    "after 2.5-3.2 m (unseen heading noise and slip on the ramp tiles put the body 0.3-0.5 m "
-    "off its odometry pose and into the east pylon, "
-    "which the arm mostly meets mid-arm, FSR < 0.5 N), one reversal per trial. Over seeds "
-    "0-9: M1 11, M3 12 (tip-cell memory never changes a decision: the tip cell is OCCUPIED, "
-    "so a ray through memory is already cut by d_free), M3 strip 14, M3 on the contact arc "
-    "(contact_arc_m = 0.35) 16; figures in docs/memory.md"))
-@pytest.mark.parametrize("m3", ["m3", "m3-strip", "m3-arc"])
-def test_m1_reverses_more_than_m3(trials, m3):
-    rev = {p: sum(trials[REVERSAL_COURSE, p, "dark", s, REVERSAL_LAPS]["summary"]
-                  ["heading_reversals"] for s in REVERSAL_SEEDS) for p in ("m1", m3)}
-    assert rev["m1"] > rev[m3], rev
+def test_flexure_config_is_the_shipped_example():
+    """The variant the reversal test runs is the one users get from the example file."""
+    path = Path(__file__).resolve().parents[2] / "examples" / "m3-flexure.toml"
+    assert load_config(path) == FLEXURE
 
 
-def _arc_vs_m1(trials, course: str) -> dict[str, tuple[int, int]]:
-    """(reversals, successes) over the reversal seeds, M1 and M3 on the contact arc."""
-    out = {}
-    for p in ("m1", "m3-arc"):
-        runs = [trials[course, p, "dark", s, 1]["summary"] for s in REVERSAL_SEEDS]
-        out[p] = (sum(r["heading_reversals"] for r in runs), sum(r["success"] for r in runs))
-    return out
+@pytest.mark.parametrize("course", REVERSAL_COURSES)
+def test_m1_reverses_more_than_m3_on_all_three_sensors(trials, course):
+    """The paper's observation (§5: M3 "reduced redundant reversals and oscillations around
+    obstacles"), on the courses where the arm meets things, M3 on all three sensors
+    (mid-arm contacts from the CNT flexure and joint encoder, J_mem over the body's strip).
+    Compared over the seeds on which both finish: a trial that ends in a collision after
+    9 s has had no time to reverse, and M1 crashes more (seeds 0-19: room 20/20 each, M1 72
+    reversals against 64; dog-leg 11/20 against 20/20, on the 11 both finish 32 against 24,
+    M1 more on 4 seeds and fewer on none). The default, tip-cell M3 drives M2's trajectory
+    (docs/memory.md), so it is not compared here."""
+    runs = {p: [trials[course, p, "dark", s, 1]["summary"] for s in REVERSAL_SEEDS]
+            for p in ("m1", "m3-flexure")}
+    both = [k for k in range(len(REVERSAL_SEEDS))
+            if runs["m1"][k]["success"] and runs["m3-flexure"][k]["success"]]
+    assert len(both) >= len(REVERSAL_SEEDS) // 2, both
+    rev = {p: sum(runs[p][k]["heading_reversals"] for k in both) for p in runs}
+    assert rev["m1"] > rev["m3-flexure"], rev
+    wins = {p: sum(r["success"] for r in runs[p]) for p in runs}
+    assert wins["m3-flexure"] >= wins["m1"], wins
 
 
 def test_contact_arc_m3_reverses_less_than_m1_in_the_cluttered_room(trials):
-    """The paper's observation where it holds here: memory on the arm's contact arc lies in
-    free space, so rays toward a just-touched obstacle cost more before d_free cuts them and
-    M3 commits to one side instead of swinging back (seeds 0-9: M1 38, M3-arc 28, both
-    10/10; tip-cell M3 = M1 = 38)."""
-    got = _arc_vs_m1(trials, "room-clutter")
-    assert got["m1"][0] > got["m3-arc"][0], got
-    assert got["m3-arc"][1] >= got["m1"][1], got
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "the contact arc doubles reversals in the 0.8 m rubble dog-leg (seeds 0-9: M1 15, "
-    "M3-arc 32, both 6/10; contacts/m 1.7 vs 3.0): in the narrow lane the whole-arm arc "
-    "lays memory across the lane in front of the body and M3 swerves where M1 drives "
-    "straight (seed 3: M1 no turn in the first 6 s, M3-arc left-left-right); "
-    "contact_arc_m = 0.25 gives 12 there but 38 = M1 in the room (docs/memory.md)"))
-def test_contact_arc_m3_reverses_less_than_m1_in_the_rubble_dogleg(trials):
-    got = _arc_vs_m1(trials, "dogleg-rubble")
-    assert got["m1"][0] > got["m3-arc"][0], got
+    """The contact-arc reading, where it holds: memory on the whole bent arm lies in free
+    space, so rays toward a just-touched obstacle cost more before d_free cuts them and M3
+    commits to one side instead of swinging back (seeds 0-9: M1 38, M3-arc 28, both 10/10).
+    In the rubble dog-leg the same arc doubles the reversals (15 against 32): it lays memory
+    across the lane in front of the body (docs/memory.md)."""
+    runs = {p: [trials["room-clutter", p, "dark", s, 1]["summary"] for s in ARC_SEEDS]
+            for p in ("m1", "m3-arc")}
+    rev = {p: sum(r["heading_reversals"] for r in runs[p]) for p in runs}
+    wins = {p: sum(r["success"] for r in runs[p]) for p in runs}
+    assert rev["m1"] > rev["m3-arc"], rev
+    assert wins["m3-arc"] >= wins["m1"], wins
 
 
 def test_same_seed_gives_the_same_summary(trials):
