@@ -244,8 +244,17 @@ class Stack(BodyMoves):
     @classmethod
     def build(cls, config: Config, world: WorldModel, alg: Algorithm,
               route_points: np.ndarray, route_closed: bool, start_xy: tuple[float, float],
-              worker_mode: str = "deferred") -> Stack:
-        """Compose the stack of algorithm ``alg`` following a route (world frame)."""
+              worker_mode: str = "deferred", arm_release: bool | None = None) -> Stack:
+        """Compose the stack of algorithm ``alg`` following a route (world frame).
+
+        ``arm_release`` (default: on when ``alg`` has a speed gate) frees a jammed arm by
+        backing the body (:meth:`BodyMoves._release_arm`). A gated stack needs it: the
+        MPC gate never outruns the tentacle (``v ≤ √(2·a_dec·d_conf)``), so an arm caught
+        beside the path leaves the ground ahead unconfirmed and the gate holds the body
+        at ``v = 0`` with the arm still caught — until the trial ends ``stuck``
+        (layered-dstar, seeds 0–19: room-clutter 8/20 without, 14/20 with; dogleg-rubble
+        7/20 and 11/20; docs/memory.md). Ungated policies drive on ``d_free`` and do not
+        wait on the arm."""
         policy = make_policy(alg.local, config, world)
         guide = PathGuide(route_points, route_closed, *start_xy)
         layer = None
@@ -254,7 +263,8 @@ class Stack(BodyMoves):
             layer = GlobalLayer(config, world, alg.planner, Polyline(route_points,
                                                                      route_closed), worker)
         gate = make_gate(alg.gate, config) if alg.gate != "none" else None
-        return cls(config, world, policy, guide, layer, gate)
+        release = gate is not None if arm_release is None else arm_release
+        return cls(config, world, policy, guide, layer, gate, arm_release=release)
 
     def close(self) -> None:
         """Release the planner worker (and the goal source's thread, if it has one)."""

@@ -209,10 +209,11 @@ class BodyMoves:
 
     def _release_arm(self, state: RobotState, command: Command, recovering: bool,
                      jammed: bool) -> tuple[Command, bool]:
-        """Arm release (explore, ``arm_release``). When :class:`JamWatch` finds the joint
-        caught on one side of its sweep (:mod:`tacplan.local.arm_jam`), the release starts
-        if the arm points ahead of its lateral line (``cos φ > 0``: caught behind
-        something ahead of the mount) and the map says how far backing frees it
+        """Arm release (``arm_release``: explore, and the gated route stacks). When
+        :class:`JamWatch` finds the joint caught on one side of its sweep
+        (:mod:`tacplan.local.arm_jam`), the release starts if the arm points ahead of its
+        lateral line (``cos φ > 0``: caught behind something ahead of the mount) and the
+        map says how far backing frees it
         (:meth:`_release_distance`: the touched cells that hold it leave the arm's reach
         within ``RELEASE_MAX_M``). The body then backs that far straight along its axis at
         ``RELEASE_V_MPS`` by odometry, through the guards like a shift (no substitutes:

@@ -775,3 +775,34 @@ def test_the_sensing_sweep_reaches_sense_amp_to_each_side_over_confirmed_ground(
     assert ahead[0] == ahead[1] == ahead[2]
     assert ahead[0].amplitude_rad >= math.radians(20.0)
     assert abs(ahead[0].centre_rad) + ahead[0].amplitude_rad < math.radians(99.0)
+
+
+def test_gated_stacks_release_a_jammed_arm_and_ungated_ones_do_not():
+    world = WorldModel(DEFAULT, load_course("room-clutter").grid_geometry(0.025, 2.0))
+    route = load_course("room-clutter").route
+    for name, want in (("layered-dstar", True), ("layered-rrtstar", True), ("m3", False),
+                       ("tdstar", False)):
+        stack = Stack.build(DEFAULT, world, algorithm(name), route.centre_line, route.closed,
+                            (0.4, 1.2))
+        assert stack.arm_release is want, name
+        stack.close()
+
+
+def test_gate_does_not_wait_for_good_on_a_jammed_arm(monkeypatch):
+    """room-clutter seed 1, layered-dstar: at 7.6 s the arm jams at -51 deg on the circular
+    obstacle right of the path. The gate never outruns the tentacle, the caught arm confirms
+    nothing ahead, so without the release the gate holds v = 0 with the arm caught until
+    the trial ends stuck; with it the body backs, the arm comes free and the lap finishes."""
+    spec = TrialSpecIn("room-clutter", "layered-dstar", "dark", 1, 1, None)
+    freed = run_trial(spec, DEFAULT)
+    assert freed.end == "finish", freed.end
+
+    build = Stack.build.__func__
+
+    def no_release(cls, *args, **kwargs):
+        return build(cls, *args, **{**kwargs, "arm_release": False})
+
+    monkeypatch.setattr(Stack, "build", classmethod(no_release))
+    held = run_trial(spec, DEFAULT)
+    assert held.end == "stuck", held.end
+    assert held.metrics.to_json_dict()["time_s"] < freed.metrics.to_json_dict()["time_s"]
