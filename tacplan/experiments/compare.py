@@ -12,6 +12,10 @@ Statistics (α = 0.05 unless told; ``t_{q,ν}`` the Student-t quantile, ``s`` th
   ``d̄ ± t_{1−α/2, n−1} · s_d/√n``; paired t-test ``t = d̄ / (s_d/√n)``,
   ``p = 2·(1 − F_{t,n−1}(|t|))``. With ``s_d = 0`` the CI is ``[d̄, d̄]`` and ``p`` is 1 when
   ``d̄ = 0``, else 0 (the limit of t → ∞).
+- **heading reversals over the seeds both finish** (``heading_reversals_both_finished``,
+  a row of the summary, not a row column): the same mean, CI and paired test over only the
+  pairs in which both trials succeeded, since a trial that ends early has had no time to
+  reverse.
 - **success rate with the Wilson score interval** (:func:`wilson_interval`), ``p̂ = k/n``:
   ``(p̂ + z²/2n ± z·√(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n)``, ``z = Φ⁻¹(1 − α/2)``.
 - **paired success difference, exact McNemar** (:func:`mcnemar_exact`): discordant pairs
@@ -490,6 +494,19 @@ class Comparison:
         })
 
 
+def _on_both_finished(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, Any]],
+                      sa: Sequence[bool], sb: Sequence[bool], key: str, label: str
+                      ) -> MetricComparison:
+    """``key`` over only the seeds on which both arms finish (``<key>_both_finished``): a
+    trial that ends early (a collision after 9 s) has had no time to reverse, so the
+    all-trials row rewards the arm that crashes. Both means are over the same seeds."""
+    both = np.array(sa, dtype=bool) & np.array(sb, dtype=bool)
+    xa = np.where(both, np.array([r[key] for r in rows_a], dtype=np.float64), np.nan)
+    xb = np.where(both, np.array([r[key] for r in rows_b], dtype=np.float64), np.nan)
+    return MetricComparison(f"{key}_both_finished", label, "", mean_ci(xa), mean_ci(xb),
+                            paired_difference(xa, xb))
+
+
 def summarise(spec: CompareSpec, rows_a: Sequence[dict[str, Any]],
               rows_b: Sequence[dict[str, Any]], config_digest: str = "") -> Comparison:
     """The statistics of two arms' rows, paired by position (the same seeds)."""
@@ -503,6 +520,9 @@ def summarise(spec: CompareSpec, rows_a: Sequence[dict[str, Any]],
                                      paired_difference(xa, xb)))
     sa = [bool(r["success"]) for r in rows_a]
     sb = [bool(r["success"]) for r in rows_b]
+    mets.insert([m.key for m in mets].index("heading_reversals") + 1,
+                _on_both_finished(rows_a, rows_b, sa, sb, "heading_reversals",
+                                  "heading reversals, seeds both finish"))
     tost = err = None
     try:
         tost = tost_paired([r["rate_of_advance_mps"] for r in rows_a],

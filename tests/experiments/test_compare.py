@@ -171,3 +171,26 @@ def test_bad_spec_fails_before_any_trial(kw, msg, monkeypatch):
     spec = C.CompareSpec(**{"a": "m3", "b": "m1", "trials": 3, **kw})
     with pytest.raises(InputError, match=msg.replace("(", r"\(")):
         C.run_compare(spec, load_config())
+
+
+def test_reversals_are_also_paired_over_the_seeds_both_finish():
+    """The extra row against scipy over a hand-picked subset: seeds where either arm failed
+    are left out of both means and of the paired test."""
+    spec = C.CompareSpec(a="m1", b="m3", lighting="dark", trials=8)
+    rng = np.random.default_rng(3)
+    rev_a, rev_b = rng.integers(0, 6, 8), rng.integers(0, 6, 8)
+    ok_a = [True, False, True, True, False, True, True, True]
+    ok_b = [True, True, True, False, True, True, True, True]
+    ra = [{**_row("a", i, 0.2, ok_a[i]), "heading_reversals": float(rev_a[i])} for i in range(8)]
+    rb = [{**_row("b", i, 0.2, ok_b[i]), "heading_reversals": float(rev_b[i])} for i in range(8)]
+    cmp = C.summarise(spec, ra, rb)
+    keys = [m.key for m in cmp.metrics]
+    assert keys[keys.index("heading_reversals") + 1] == "heading_reversals_both_finished"
+    m = cmp.metrics[keys.index("heading_reversals_both_finished")]
+    both = [i for i in range(8) if ok_a[i] and ok_b[i]]
+    a, b = rev_a[both].astype(float), rev_b[both].astype(float)
+    assert m.a.n == m.b.n == m.diff.n == len(both) == 5
+    assert (m.a.mean, m.b.mean) == pytest.approx((a.mean(), b.mean()))
+    assert m.diff.p == pytest.approx(sps.ttest_rel(a, b).pvalue, rel=1e-9)
+    allrows = cmp.metrics[keys.index("heading_reversals")]
+    assert allrows.a.n == 8 and allrows.a.mean == pytest.approx(rev_a.mean())
