@@ -6,6 +6,8 @@
    straightforward per-ray Python M3 in the same run (d_free and J_mem one sample at a
    time, the cost and argmin one ray at a time, τ̂ from the terrain proxy — which needs all
    rays for its min–max normalisation), with its heading checked against the fast one.
+   Then M3 on all three sensors (``examples/m3-flexure.toml``: mid-arm contacts and J_mem
+   over the body's strip) on its own copy of the walk, and its ratio to the default M3.
 2. The T-VFH tick (world update + VFH+ + shaping) and the CB-V tick (world update + one
    48-detection camera frame integrated + clearance choice + shaping), p50/p99.
 
@@ -19,10 +21,11 @@ import gc
 import logging
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
-from tacplan.config import DEFAULT
+from tacplan.config import DEFAULT, Config, load_config
 from tacplan.local import CameraDetections, PolicyInput, make_policy
 from tacplan.local.reactive import select_min
 from tacplan.maps.grid import GridGeometry
@@ -50,9 +53,12 @@ def pose_at(k: int) -> Pose2:
                  0.05 * math.sin(0.7 * t))
 
 
-def warm_world(rng: np.random.Generator) -> tuple[WorldModel, int]:
+FLEXURE = Path(__file__).resolve().parents[1] / "examples" / "m3-flexure.toml"
+
+
+def warm_world(rng: np.random.Generator, config: Config = DEFAULT) -> tuple[WorldModel, int]:
     """20 s of walking the corridor (as bench_world), so memory and terrain are populated."""
-    world = WorldModel(DEFAULT, GridGeometry(0.025, -4.0, -2.0, 320, 160))
+    world = WorldModel(config, GridGeometry(0.025, -4.0, -2.0, 320, 160))
     k = 0
     for k in range(1, 20 * 83 + 1):
         p = pose_at(k)
@@ -156,6 +162,20 @@ def main() -> None:
     log.info("   per-ray Python M3   p50 %6.3f ms  p99 %6.3f ms", s50, s99)
     log.info("   ratio per-ray / vectorised (p50)  %5.1f x", s50 / f50)
     log.info("   same heading chosen: %d / %d ticks", agree, checks)
+    flex_cfg = load_config(FLEXURE)
+    fworld, _ = warm_world(np.random.default_rng(0), flex_cfg)
+    m3f = make_policy("m3", flex_cfg, fworld)
+
+    def flex_tick(w, p, smp, k):
+        rep = w.update(p, [smp])
+        m3f.decide(PolicyInput(smp.t_s, p, 0.1, 0.0, bool(rep.contacts),
+                               rays=w.evaluate_rays(p)))
+
+    run_ticks(fworld, k0, flex_tick, 500, np.random.default_rng(1))  # warm-up
+    flex = run_ticks(fworld, k0 + 500, flex_tick, TICKS, np.random.default_rng(2))
+    g50, g99 = percentiles(flex)
+    log.info("   M3, all three sensors p50 %6.3f ms  p99 %6.3f ms   (%s)", g50, g99, FLEXURE.name)
+    log.info("   ratio all three sensors / default M3 (p50, the same walk)  %4.2f x", g50 / f50)
 
     tvfh = make_policy("tvfh", DEFAULT, world)
 
