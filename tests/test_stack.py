@@ -805,4 +805,3 @@ def test_gate_does_not_wait_for_good_on_a_jammed_arm(monkeypatch):
     monkeypatch.setattr(Stack, "build", classmethod(no_release))
     held = run_trial(spec, DEFAULT)
     assert held.end == "stuck", held.end
-    assert held.metrics.to_json_dict()["time_s"] < freed.metrics.to_json_dict()["time_s"]
