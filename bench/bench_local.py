@@ -35,6 +35,7 @@ from tacplan.types import Pose2, TactileSample
 log = logging.getLogger("bench_local")
 DT = 1 / 83
 TICKS = 6000
+FLEXURE = Path(__file__).resolve().parents[1] / "examples" / "m3-flexure.toml"  # M3, 3 sensors
 
 
 def sample(k: int, pose: Pose2, rng: np.random.Generator) -> TactileSample:
@@ -51,9 +52,6 @@ def pose_at(k: int) -> Pose2:
     t = k * DT
     return Pose2(3.0 * math.sin(t / 30.0) + 0.0071, 0.02 * math.sin(t),
                  0.05 * math.sin(0.7 * t))
-
-
-FLEXURE = Path(__file__).resolve().parents[1] / "examples" / "m3-flexure.toml"
 
 
 def warm_world(rng: np.random.Generator, config: Config = DEFAULT) -> tuple[WorldModel, int]:
