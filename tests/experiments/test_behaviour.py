@@ -9,6 +9,7 @@ tip-cell M3 nowhere, as it drives M2's trajectory), are in docs/memory.md.
 
 from __future__ import annotations
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -60,7 +61,10 @@ def _keys() -> list[Key]:
 @pytest.fixture(scope="module")
 def trials() -> dict[Key, dict[str, Any]]:
     keys = _keys()
-    with ProcessPoolExecutor(2) as ex:
+    # spawned, as compare and campaign do: a forked worker inherits whatever this pytest
+    # worker ran before (Ray's threads after test_campaign). One CI run lost a worker here
+    # ("terminated abruptly") as a python process segfaulted in _raylet.so; not reproduced
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
         return dict(zip(keys, ex.map(_run, keys), strict=True))
 
 
